@@ -321,12 +321,14 @@ def test_run_is_a_naomimic_command():
     assert args.rate == RATE and args.robot_version == "v6" and args.balance == "ankle"
 
 
-def test_the_last_guard_agrees_with_within_limits():
+def test_the_last_guard_refuses_every_command_outside_the_joint_or_coupled_ranges():
     from naomimic.outputs.naoqi import NaoqiRobot
 
     robot, rng = NaoqiRobot("v6"), np.random.default_rng(5)
-    for low, high in ((ROBOT.lower - 0.1, ROBOT.upper + 0.1), (ROBOT.lower, ROBOT.upper)):
-        q = rng.uniform(low, high, (2000, 26))
-        assert [robot._within(x) for x in q] == list(within_limits(q, ROBOT, 1e-9))
-    with pytest.raises(ValueError, match="refusing"):
-        robot.send(ROBOT.upper + 0.1)
+    beyond = rng.uniform(ROBOT.lower - 0.1, ROBOT.upper + 0.1, (300, 26))
+    inside = rng.uniform(ROBOT.lower, ROBOT.upper, (3000, 26))
+    coupled = inside[~within_limits(inside, ROBOT)]  # every joint in its range, a coupled range broken
+    assert len(coupled) > 100
+    for q in np.concatenate([beyond[~within_limits(beyond, ROBOT)], coupled]):
+        with pytest.raises(ValueError, match="refusing"):
+            robot.send(q)  # refused before anything is posted (this robot is not even connected)

@@ -58,7 +58,7 @@ from ..balance.support import Support
 from ..errors import InputError
 from ..robot.description import DEFAULT_VERSION, load_robot
 from ..robot.kinematics import kinematics
-from ..robot.limits import coupled_range, coupled_tables
+from ..robot.limits import within_limits
 from ..sim.simulation import Measurement
 
 STREAM_FRACTION = 1.0  # setAngles' fractionMaxSpeed while streaming (see the module docstring)
@@ -133,8 +133,6 @@ class NaoqiRobot:
         self._pending = None  # the last posted setAngles future
         self._subscribers = []  # keep them alive, or their signals die
         self._estimator = Estimator(kinematics(version))
-        self._couplings = [(self.robot.index(a), self.robot.index(b), table)
-                           for (a, b), table in coupled_tables(self.robot).items()]
 
     # -- connection ---------------------------------------------------------------------------------
     def connect(self, url: str, timeout: float = 5.0) -> None:
@@ -236,7 +234,7 @@ class NaoqiRobot:
         """All joints to ``q`` (rad, NAOqi order, already through the safety layer): one ``setAngles``
         for "Body" (getBodyNames order, checked), posted; the previous post's error is raised here. A
         command outside the joint or coupled ranges is refused (`ValueError`): the last guard."""
-        if not self._within(q):
+        if not within_limits(q, self.robot):
             raise ValueError("refusing a command outside NAO's joint ranges: it did not pass the safety layer")
         pending = self._pending
         if pending is not None and pending.isFinished() and pending.hasError():
@@ -250,16 +248,6 @@ class NaoqiRobot:
         if self._lost.is_set() or not self.session.isConnected():
             raise RobotLost(self._lost_message(error))
         raise RuntimeError(f"ALMotion.setAngles failed: {error}")
-
-    def _within(self, q: np.ndarray, tolerance: float = 1e-9) -> bool:
-        """``q`` within the joint ranges and the coupled ranges (the per-command form of `within_limits`)."""
-        if np.any(q < self.robot.lower - tolerance) or np.any(q > self.robot.upper + tolerance):
-            return False
-        for leader, follower, table in self._couplings:
-            lo, hi = coupled_range(table, q[leader])
-            if not lo - tolerance <= q[follower] <= hi + tolerance:
-                return False
-        return True
 
     def support(self, support: Support) -> None:
         """In ``naoqi`` balance mode, hand the person's support to the whole-body balancer: the weight
