@@ -9,7 +9,7 @@ from naomimic.balance.compliance import Compliance
 from naomimic.balance.contact import MIN_KNEE, place_feet
 from naomimic.balance.pid import PID, Gains
 from naomimic.balance.state import Estimator
-from naomimic.balance.support import Support, SupportDetector, margin, support_polygon
+from naomimic.balance.support import Hull, Support, SupportDetector, margin, support_polygon
 from naomimic.human.mapping import mapping
 from naomimic.human.skeleton import INDEX
 from naomimic.robot.ik import TARGETS, solver
@@ -41,6 +41,26 @@ def test_support_polygon_and_margin():
     assert margin(square, np.array([0.5, 0.5])) == pytest.approx(0.5)
     assert margin(square, np.array([0.9, 0.5])) == pytest.approx(0.1)
     assert margin(square, np.array([1.5, 0.5])) == pytest.approx(-0.5)
+
+
+def test_the_cached_hull_is_always_the_hull_of_moving_feet():
+    """Two soles that wander, turn and cross (the order of the hull's vertices changes): the reused
+    vertex order must give scipy's hull every time, the same polygon and the same margins."""
+    rng = np.random.default_rng(0)
+    sole = np.array([[0.1, -0.03], [0.1, 0.05], [-0.05, 0.05], [-0.05, -0.03]])
+    hull, pose = Hull(), np.array([0.0, 0.05, 0.0, 0.0, -0.05, 0.0])  # per foot x, y, yaw
+    for _ in range(500):
+        pose += rng.normal(0.0, [0.004, 0.004, 0.03] * 2)
+        feet = [sole @ np.array([[math.cos(a), math.sin(a)], [-math.sin(a), math.cos(a)]]) + (x, y)
+                for x, y, a in pose.reshape(2, 3)]
+        points = np.concatenate(feet)
+        for p in (points, feet[0]):
+            expected, got = support_polygon(p), hull(p)
+            assert len(got) == len(expected)
+            shift = int(np.flatnonzero((expected == got[0]).all(axis=1))[0])  # the same cycle, maybe rotated
+            np.testing.assert_array_equal(np.roll(expected, -shift, axis=0), got)
+            probe = points.mean(axis=0) + rng.normal(0.0, 0.05, 2)
+            assert margin(got, probe) == pytest.approx(margin(expected, probe), abs=1e-12)
 
 
 def test_pid_anti_windup_and_no_derivative_kick():
@@ -115,8 +135,7 @@ def test_sag_compensation_brings_the_loaded_joints_to_their_targets(standing):
     errors = []
     for compensate in (False, True):
         m = sim.reset(standing)
-        world = Estimator(kinematics()).sole_frame(standing, 0).T
-        command = compliance.compensate(standing, world, compliance.shares(standing, world, -1)) if compensate else standing
+        command = compliance.compensate(standing, -1) if compensate else standing
         for _ in range(150):
             m = sim.step(command, 0.01)
         errors.append(np.abs(m.q[legs] - standing[legs]).max())

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from naomimic.human.skeleton import INDEX, Skeleton
-from naomimic.human.tracking import EASE, HOLD, TrackingLoss, fill_lost, standing
+from naomimic.human.cleanup import Cleaner
+from naomimic.human.tracking import EASE, HOLD, fill_lost, hold_lost, standing
 from naomimic.pipeline import Retargeter, retarget
 from naomimic.sources.builtin import builtin_motion
 
@@ -46,14 +47,16 @@ def test_a_person_who_left_ends_standing_at_their_place():
     np.testing.assert_allclose(feet[:, 2].min(), last[[INDEX["left_foot"], INDEX["right_foot"]], 2].min())
 
 
-def test_streaming_equals_batch():
+def test_streaming_from_the_cleaners_memory_equals_batch():
     rng = np.random.default_rng(3)
     lost = WAVE
     for joint in rng.choice(15, 5, replace=False):
         start = rng.uniform(WAVE.times[0], WAVE.times[-1])
         lost = with_loss(lost, [int(joint)], start, start + rng.uniform(0.1, 4.0))
-    stream = TrackingLoss()
-    streamed = np.array([stream(t, p) for t, p in zip(lost.times, lost.positions)])
+    cleaner, streamed = Cleaner(), []
+    for t, p in zip(lost.times, lost.positions):
+        cleaner(t, p)
+        streamed.append(hold_lost(cleaner.last, cleaner.lost_for(t)))
     np.testing.assert_allclose(streamed, fill_lost(lost).positions, atol=1e-12)
 
 

@@ -13,13 +13,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .balance.contact import place_feet
 from .balance.support import SupportDetector
 from .human.cleanup import Cleaner
 from .human.filters import OneEuro, OneEuroFilter, filter_track
 from .human.mapping import mapping
 from .human.skeleton import JOINTS, Skeleton
-from .human.tracking import TrackingLoss, fill_lost
+from .human.tracking import fill_lost, hold_lost
 from .robot.description import DEFAULT_VERSION, load_robot
 from .robot.ik import TARGETS, solver
 from .robot.kinematics import kinematics
@@ -115,15 +114,13 @@ def retarget(skeleton: Skeleton, version: str = DEFAULT_VERSION, *, rate: float 
                       load_robot(version).joint_names)
 
 
-SHIFT_ITERATIONS = 3
-
 
 class Retargeter:
     """Streaming: ``retargeter(t, joints)`` with one skeleton frame (15, 3) -> a safe command (26,).
 
     A live frame is cleaned as `read_motion` cleans a file (`Cleaner`: outliers, swapped sides; a frame
     whose time is not after the last one's repeats the last frame), and lost joints are held, then eased
-    to a standing pose (`TrackingLoss`), as `retarget` does for a clip.
+    to a standing pose (`hold_lost`, from the cleaner's memory), as `retarget` does for a clip.
 
     With a ``balancer`` (closed loop: a simulator or a robot), each call also takes the robot's
     `Measurement`: the person's support feet are detected, the balancer picks the planted feet, the IK
@@ -134,8 +131,7 @@ class Retargeter:
                  safety: bool = True, balancer: AnkleStrategy | None = None):
         self.robot = load_robot(version)
         self.mapping, self.solver = mapping(version), solver(version)
-        self.cleaner, self.tracking = Cleaner(), TrackingLoss()
-        self.frame = np.full((len(JOINTS), 3), np.nan)  # the last cleaned frame
+        self.cleaner = Cleaner()
         self.filter = OneEuroFilter((len(JOINTS), 3), smoothing) if smoothing else None
         self.safety = SafetyLayer(self.robot) if safety else None
         self.balancer = balancer
@@ -146,10 +142,8 @@ class Retargeter:
     def __call__(self, t: float, joints: np.ndarray, measurement: Measurement | None = None) -> np.ndarray:
         dt = 0.0 if self.last_time is None else t - self.last_time
         self.last_time = t
-        cleaned = self.cleaner(t, joints)
-        if cleaned is not None:
-            self.frame = cleaned
-        joints = self.tracking(t, self.frame)
+        self.cleaner(t, joints)
+        joints = hold_lost(self.cleaner.last, self.cleaner.lost_for(t))
         if self.filter is not None:
             joints = self.filter(t, joints)
         targets, floor = self.mapping.frame(joints)
@@ -157,13 +151,9 @@ class Retargeter:
             q = self.solver.solve(targets, floor, self.previous)
         else:
             human = self.support(joints)
-            planted = self.balancer.plan(human, measurement.q, measurement.torso, measurement.fsr, dt,
+            self.balancer.plan(human, measurement.q, measurement.torso, measurement.fsr, dt,
                                          self.support.weight)
-            shift = np.zeros(3)
-            for _ in range(SHIFT_ITERATIONS):  # the weight shift moves the CoM, which moves the shift a little
-                feet = place_feet(targets, floor, planted, shift, self.balancer.stance_offset, self.balancer.anchor)
-                q = self.solver.solve(feet, floor, self.previous)
-                shift = shift + self.balancer.shift(q)
+            q = self.balancer.solve(self.solver, targets, floor, self.previous)
         self.previous = q
         if self.balancer is not None:
             q = self.balancer.correct(q, dt)

@@ -39,15 +39,18 @@ import enum
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from ..human.filters import OneEuro
 from ..robot.description import Robot
-from ..robot.kinematics import kinematics
+from ..robot.ik import Solver, solve_frame
+from ..robot.kinematics import kinematics, link_frames, rotate
 from .compliance import Compliance
+from .contact import MIN_KNEE, place
 from .pid import PID, Gains
-from .state import BodyState, Estimator
-from .support import Support, margin, support_polygon
+from .state import BodyState, Estimator, ground
+from .support import Hull, Support, margin
 
 LIMIT = math.radians(25.0)  # largest ankle correction per axis (rad)
 # The body can follow the person only as fast as its balance allows: in a closed loop the skeleton is
@@ -63,6 +66,7 @@ GRAVITY = 9.81  # m/s^2
 STANCE_X = 0.02  # m: the feet's fore-aft offset is kept within this (the robot does not step)
 STANCE_Y = (0.09, 0.14)  # m: and their lateral distance within this (hip joints are 0.10 m apart)
 UNLOADED = 0.3  # share of the weight on the swing foot's FSRs below which it may lift
+SHIFT_ITERATIONS = 3  # rounds of IK and feedforward per tick (each leaves ~1/4 of the shift's change)
 
 
 class Phase(enum.IntEnum):
@@ -103,7 +107,8 @@ class BalanceStatus:
 
 
 class AnkleStrategy:
-    """``balancer.plan(human_support, q, torso, fsr)`` -> planted feet; ``balancer.correct(q_ik, dt)`` -> q."""
+    """Per tick: ``balancer.plan(human_support, q, torso, fsr, dt)`` reads the robot, then
+    ``balancer.solve(solver, targets, floor, previous)`` -> the IK's q, ``balancer.correct(q, dt)`` -> command."""
 
     def __init__(self, robot: Robot, gains: BalanceGains | None = None, shift_margin: float = SHIFT_MARGIN,
                  shift_time: float = SHIFT_TIME):
@@ -114,6 +119,7 @@ class AnkleStrategy:
         self.estimate = Estimator(kinematics(robot.version))
         self.compliance = Compliance(kinematics(robot.version))
         self.compensate_sag = True
+        self.hull = Hull()
         self.pitch, self.roll = PID(gains.double_pitch, LIMIT), PID(gains.double_roll, LIMIT)
         self.phase, self.stance = Phase.DOUBLE, -1
         self.status: BalanceStatus | None = None
@@ -121,7 +127,7 @@ class AnkleStrategy:
         self.disturbance = np.zeros(2)  # (b, a) rad added to the corrections (the experiment's tilt)
         self.stance_offset: np.ndarray | None = None  # left - right sole offset (torso frame), see plan
         self._held = (0.0, 0.0)  # the last feedback output (b, a)
-        self._theta_last: np.ndarray | None = None
+        self._theta_last = np.full(2, np.nan)  # the last tick's theta (NaN: none yet)
         self._rate = 0.0
         self._velocity = np.zeros(2)  # d theta / dt (rad/s), filtered
         self._joints = {s: [robot.index(s + j) for j in ("AnklePitch", "HipPitch", "AnkleRoll", "HipRoll")]
@@ -166,17 +172,8 @@ class AnkleStrategy:
         return (True, True)
 
     # -- control ----------------------------------------------------------------------------------------
-    def _tilt(self, state: BodyState) -> tuple[np.ndarray, np.ndarray]:
-        """(theta (2,), reference (2,)) of a state: the reference blends the midpoint of the sole centres
-        (the centre of both feet's polygon) and the stance sole's centre by the weight w."""
-        centres = state.corners.mean(axis=1)
-        reference = (1 - self.weight) * centres.mean(axis=0) + self.weight * centres[self.side]
-        feet = [self.stance] if self.phase == Phase.SINGLE else [0, 1]
-        h = max(state.com[2] - state.soles[feet, 2].mean(), 0.05)
-        return np.arctan2(state.local(state.com[:2] - reference), h), reference
-
     def plan(self, human: Support, q: np.ndarray, torso: np.ndarray, fsr: np.ndarray, dt: float,
-             weight: Support = Support.DOUBLE) -> tuple[bool, bool]:
+             weight: Support = Support.DOUBLE) -> None:
         """Estimate the state from encoders ``q``, IMU ``torso`` and ``fsr``; advance the phase from the
         person's support (``human``) and where their weight is (``weight``)."""
         state = self.estimate(q, torso, fsr)
@@ -188,29 +185,31 @@ class AnkleStrategy:
             self.side = self.stance
         step = dt / self.shift_time
         self.weight = min(1.0, self.weight + step) if self.stance >= 0 else max(0.0, self.weight - step)
-        theta, reference = self._tilt(state)
-        if self._theta_last is not None and dt > 0:
-            self._velocity += min(1.0, dt / RATE_FILTER) * ((theta - self._theta_last) / dt - self._velocity)
-        self._theta_last = theta
+        single = self.stance if self.phase == Phase.SINGLE else -1
+        self._theta_last, reference, self._velocity, capture = _sense(
+            state.com, state.soles, state.centres, state.heading, self.weight, self.side, single, self._theta_last,
+            self._velocity, dt)
         self._rate = float(np.abs(self._velocity).max())
-        h = max(state.com[2] - state.soles[:, 2].min(), 0.05)
-        capture = theta + self._velocity / math.sqrt(GRAVITY / h)  # LIPM capture point, as a tilt
-        feet = [self.stance] if self.phase == Phase.SINGLE else [0, 1]
-        polygon = support_polygon(state.corners[feet].reshape(-1, 2))
+        polygon = self.hull(state.corners[single] if single >= 0 else state.corners.reshape(-1, 2))
         inside = margin(polygon, state.com[:2])
         stance = margin(state.corners[self.stance], state.com[:2]) if self.stance >= 0 else inside
         self._advance(human, weight, state, stance)
         self._theta = capture
         self._report = (state.com[:2], reference, polygon, inside)
-        return self.planted()
 
-    def shift(self, q: np.ndarray) -> np.ndarray:
-        """Feedforward: the move (torso frame, m) of the feet targets that puts the GCoM of the pose
-        ``q`` (stance sole flat on the floor) over the reference."""
-        frames = self.estimate.kin.frames(q)
-        sole = self.estimate.sole_frame(q, max(self.stance, 0), frames)  # torso -> sole; sole axes = world axes
-        state = self.estimate(q, sole.T, np.zeros(8), frames)
-        return sole @ np.append(state.com[:2] - self._tilt(state)[1], 0.0)
+    def solve(self, solver: Solver, targets: np.ndarray, floor: np.ndarray, previous: np.ndarray | None) -> np.ndarray:
+        """The IK (26,) of ``targets`` (12, 3) with the planted feet on the floor (`place_feet`) and the
+        feedforward: the feet moved along the floor by the shift that puts the pose's GCoM (stance sole
+        flat on the floor) over the reference. The shift moves the CoM, which moves the shift a little:
+        `SHIFT_ITERATIONS` rounds, in compiled code."""
+        kin, e = self.estimate.kin, self.estimate
+        single = self.stance if self.phase == Phase.SINGLE else -1
+        stance = np.full(3, np.nan) if self.stance_offset is None else self.stance_offset
+        return _balanced_ik(np.ascontiguousarray(targets, dtype=float), np.asarray(floor, dtype=float),
+                            np.array(self.planted()), stance, self.anchor, MIN_KNEE,
+                            solver.neutral if previous is None else previous, solver.arrays, kin.chain, kin.coms,
+                            kin.masses, e.feet, e.corners, e.origin, max(self.stance, 0), self.weight, self.side,
+                            single, SHIFT_ITERATIONS)
 
     def _room(self, q: np.ndarray, sides: str, axis: int) -> tuple[float, float]:
         """The range of a correction (``axis`` 0: pitch b, 1: roll a) that keeps the ankles, and for roll
@@ -242,9 +241,59 @@ class AnkleStrategy:
             out[ankle_roll] += a
             out[hip_roll] -= a
         if self.compensate_sag:
-            world = self.estimate.sole_frame(out, max(self.stance, 0)).T
-            out = self.compliance.compensate(out, world, self.compliance.shares(out, world, self.stance))
+            out = self.compliance.compensate(out, self.stance)
         gcom, reference, polygon, inside = self._report
         self.status = BalanceStatus(self.phase, self.stance, gcom, reference, polygon, inside, self._theta,
                                     np.array([b, a]))
         return out
+
+
+@numba.njit(cache=True)
+def _sense(com, soles, centres, heading, weight, side, single, last, velocity, dt):
+    """(theta, reference, theta rate, capture point tilt), each (2,), for the state's ``com``, ``soles``
+    and sole ``centres`` (see `_pendulum`), from the ``last`` tick's theta (NaN: none) and ``velocity``,
+    the rate filtered over `RATE_FILTER`; the capture point theta + rate / omega with omega = sqrt(g / h)
+    of the CoM's height h above the lower sole (the LIPM point over which the CoM would come to rest)."""
+    theta, reference = _pendulum(com, soles, centres, heading, weight, side, single)
+    rate = velocity.copy()
+    if not np.isnan(last[0]) and dt > 0:
+        rate += min(1.0, dt / RATE_FILTER) * ((theta - last) / dt - rate)
+    h = max(com[2] - min(soles[0, 2], soles[1, 2]), 0.05)
+    return theta, reference, rate, theta + rate / np.sqrt(GRAVITY / h)
+
+
+@numba.njit(cache=True)
+def _pendulum(com, soles, centres, heading, weight, side, single):
+    """The pendulum's tilt theta (2,) (heading frame) and the reference (2,): ``weight`` of the way from
+    the midpoint of the sole ``centres`` (2, 2) to that of ``side``; its height is the CoM's above the
+    ``single`` stance sole, or above the soles' mean height (single = -1)."""
+    reference = (1.0 - weight) * 0.5 * (centres[0] + centres[1]) + weight * centres[side]
+    floor = soles[single, 2] if single >= 0 else 0.5 * (soles[0, 2] + soles[1, 2])
+    h = max(com[2] - floor, 0.05)
+    c, s = np.cos(heading), np.sin(heading)
+    dx, dy = com[0] - reference[0], com[1] - reference[1]
+    return np.array([np.arctan2(c * dx + s * dy, h), np.arctan2(-s * dx + c * dy, h)]), reference
+
+
+@numba.njit(cache=True)
+def _balanced_ik(targets, floor, planted, stance, anchor, min_knee, previous, ik, chain, coms, masses, feet, corners,
+                 origin, foot, weight, side, single, iterations):
+    """`AnkleStrategy.solve` compiled: ``ik`` the `Solver.arrays`, ``chain`` the `Kinematics.chain`."""
+    shift, placed, q = np.zeros(3), np.empty_like(targets), np.empty_like(previous)
+    for _ in range(iterations):
+        place(targets, floor, planted, shift, stance, anchor, min_knee, placed)
+        solve_frame(placed, floor, previous, *ik, q)
+        shift += _feedforward(q[None], chain, coms, masses, feet, corners, origin, foot, weight, side, single)
+    return q
+
+
+@numba.njit(cache=True)
+def _feedforward(q, chain, coms, masses, feet, corners, origin, foot, weight, side, single):
+    """The move (torso frame, m) of the feet that puts the GCoM of the pose ``q`` (1, 26), with the
+    ``foot`` sole flat on the floor (world axes = the sole's), over the reference."""
+    F = link_frames(q, *chain)[0]
+    sole = F[feet[foot], :3, :3]  # torso -> sole
+    world = np.ascontiguousarray(sole.T)
+    com, soles, _, centres = ground(F, world, coms, masses, feet, corners, origin)
+    _, reference = _pendulum(com, soles, centres, np.arctan2(world[1, 0], world[0, 0]), weight, side, single)
+    return rotate(sole, np.array([com[0] - reference[0], com[1] - reference[1], 0.0]))

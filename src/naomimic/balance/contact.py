@@ -64,7 +64,8 @@ def _knee(hip, knee, ankle, hip0, ankle0, human_axis):
 
 
 @numba.njit(cache=True)
-def _place(targets, floor, planted, shift, stance, anchor, min_knee, out):
+def place(targets, floor, planted, shift, stance, anchor, min_knee, out):
+    """`place_feet` compiled, into ``out`` (12, 3); ``stance`` NaN: none."""
     out[:] = targets
     along = shift - (shift @ floor) * floor
     ankles = np.empty((2, 3))  # after steps 1-2, before the common rise
@@ -111,7 +112,7 @@ def place_feet(targets: np.ndarray, floor: np.ndarray, planted: tuple[bool, bool
     the ``anchor`` ankle: 0 left, 1 right), and both moved by ``shift``; the parts of ``shift`` and
     ``stance`` along the floor normal are ignored. See the module."""
     out = np.empty_like(targets)
-    _place(np.ascontiguousarray(targets, float), np.asarray(floor, float), np.array(planted),
+    place(np.ascontiguousarray(targets, float), np.asarray(floor, float), np.array(planted),
            np.zeros(3) if shift is None else np.asarray(shift, float),
            np.full(3, np.nan) if stance is None else np.asarray(stance, float), int(anchor), float(min_knee), out)
     return out

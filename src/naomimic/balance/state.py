@@ -11,9 +11,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
-from ..robot.kinematics import Kinematics
+from ..robot.kinematics import Kinematics, link_frames, rotate, rotated_com, transform
 
 LOADED = 0.1  # share of the robot's weight above which a foot counts as on the ground
 
@@ -21,24 +22,20 @@ LOADED = 0.1  # share of the robot's weight above which a foot counts as on the 
 @dataclass(frozen=True)
 class BodyState:
     """World axes, torso origin, metres: ``com`` (3,), ``soles`` (2, 3) the sole points under the ankles
-    (the sole frames' origins), ground corners of
-    each sole ``corners`` (2, 4, 2), ``heading`` (rad, torso yaw), ``load`` the share of the weight on
-    each foot's FSRs (left, right) and ``loaded`` whether each is on the ground."""
+    (the sole frames' origins), ground corners of each sole ``corners`` (2, 4, 2) and their means
+    ``centres`` (2, 2), ``heading`` (rad, torso yaw), ``load`` the share of the weight on each foot's
+    FSRs (left, right) and ``loaded`` whether each is on the ground."""
 
     com: np.ndarray
     soles: np.ndarray
     corners: np.ndarray
+    centres: np.ndarray
     heading: float
     load: tuple[float, float]
 
     @property
     def loaded(self) -> tuple[bool, bool]:
         return self.load[0] > LOADED, self.load[1] > LOADED
-
-    def local(self, xy: np.ndarray) -> np.ndarray:
-        """A ground vector in the heading frame (x the torso's forward, y its left)."""
-        c, s = math.cos(self.heading), math.sin(self.heading)
-        return np.array([c * xy[0] + s * xy[1], -s * xy[0] + c * xy[1]])
 
 
 class Estimator:
@@ -47,23 +44,36 @@ class Estimator:
     def __init__(self, kin: Kinematics):
         robot = kin.robot
         self.kin = kin
-        self.feet = [kin.link_index(robot.joint(f"{s}AnkleRoll").child) for s in "LR"]
+        self.feet = np.array([kin.link_index(robot.joint(f"{s}AnkleRoll").child) for s in "LR"])
         h = robot.sole_height
-        self.corners = [np.column_stack([robot.sole_corners(s), np.full(4, -h), np.ones(4)]) for s in "LR"]
-        self.origin = np.array([0.0, 0.0, -h, 1.0])  # the sole frame's origin, under the ankle
+        self.corners = np.array([np.column_stack([robot.sole_corners(s), np.full(4, -h)]) for s in "LR"])
+        self.origin = np.array([0.0, 0.0, -h])  # the sole frame's origin, under the ankle
         self.weight = robot.total_mass * 9.81
 
-    def sole_frame(self, q: np.ndarray, side: int, frames: np.ndarray | None = None) -> np.ndarray:
-        """Rotation (3, 3) of the ``side`` (0 left, 1 right) sole in the torso frame for joint vector ``q``
-        (``frames``: its link frames, (1, L, 4, 4), if known)."""
-        return (self.kin.frames(q) if frames is None else frames)[0, self.feet[side], :3, :3]
-
-    def __call__(self, q: np.ndarray, torso: np.ndarray, fsr: np.ndarray,
-                 frames: np.ndarray | None = None) -> BodyState:
-        F = self.kin.frames(q) if frames is None else frames
-        com = torso @ self.kin.center_of_mass(q, F)[0]
-        feet = [F[0, f] for f in self.feet]
-        soles = np.array([torso @ (F @ self.origin)[:3] for F in feet])
-        corners = np.array([(torso @ (F @ c.T)[:3]).T[:, :2] for F, c in zip(feet, self.corners)])
+    def __call__(self, q: np.ndarray, torso: np.ndarray, fsr: np.ndarray) -> BodyState:
+        kin = self.kin
+        com, soles, corners, centres = _measure(np.ascontiguousarray(q, dtype=float)[None], kin.chain,
+                                                np.ascontiguousarray(torso, dtype=float), kin.coms, kin.masses,
+                                                self.feet, self.corners, self.origin)
         load = (float(fsr[:4].sum()) / self.weight, float(fsr[4:].sum()) / self.weight)
-        return BodyState(com, soles, corners, math.atan2(torso[1, 0], torso[0, 0]), load)
+        return BodyState(com, soles, corners, centres, math.atan2(torso[1, 0], torso[0, 0]), load)
+
+
+@numba.njit(cache=True)
+def _measure(q, chain, torso, coms, masses, feet, corners, origin):
+    """`ground` of the link frames of ``q`` (1, 26)."""
+    return ground(link_frames(q, *chain)[0], torso, coms, masses, feet, corners, origin)
+
+
+@numba.njit(cache=True)
+def ground(F, torso, coms, masses, feet, corners, origin):
+    """(com (3,), soles (2, 3), corners (2, 4, 2), centres (2, 2)) in world axes from link frames ``F``
+    (L, 4, 4), the torso -> world rotation, the link CoMs and masses, the foot links (2,) and the sole
+    corners (2, 4, 3) and origin (3,) in the foot frames, in compiled code."""
+    soles, flat, centres = np.empty((2, 3)), np.empty((2, 4, 2)), np.zeros((2, 2))
+    for s in range(2):
+        soles[s] = rotate(torso, transform(F[feet[s]], origin))
+        for k in range(4):
+            flat[s, k] = rotate(torso, transform(F[feet[s]], corners[s, k]))[:2]
+            centres[s] += 0.25 * flat[s, k]
+    return rotated_com(torso, F, coms, masses), soles, flat, centres

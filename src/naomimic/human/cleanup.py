@@ -131,19 +131,24 @@ class Cleaner:
         self._limits = limits.array()
         self._state = _State()
         self._time = -np.inf
-        self._counts = np.zeros(5, np.int64)  # frames, dropped, outliers, swaps, missing
+        self._counts = [0, 0, 0, 0, 0]  # frames, dropped, outliers, swaps, missing
 
     def __call__(self, t: float, joints: np.ndarray) -> np.ndarray | None:
         t = float(t)
-        if not (np.isfinite(t) and t > self._time):
+        if not (math.isfinite(t) and t > self._time):
             self._counts[1] += 1
             return None
         self._time = t
         out = np.array(joints, dtype=float).reshape(len(JOINTS), 3)
         s = self._state
-        outliers, swaps = _step(t, out, s.last, s.last_time, s.confirmed, s.lengths, s.counts, self._limits)
-        self._counts += (1, 0, outliers, swaps, np.count_nonzero(np.isnan(out).any(axis=-1)))
+        counts = _step(t, out, s.last, s.last_time, s.confirmed, s.lengths, s.counts, self._limits)
+        self._counts = [n + d for n, d in zip(self._counts, (1, 0, *counts))]
         return out
+
+    @property
+    def last(self) -> np.ndarray:
+        """Each joint's last accepted position (15, 3) m (NaN: never seen)."""
+        return self._state.last.copy()
 
     def lost_for(self, t: float) -> np.ndarray:
         """Per joint, the seconds since it was last accepted at time ``t`` (inf: never)."""
@@ -151,7 +156,7 @@ class Cleaner:
 
     @property
     def report(self) -> Report:
-        frames, dropped, outliers, swaps, missing = (int(n) for n in self._counts)
+        frames, dropped, outliers, swaps, missing = self._counts
         return Report(frames, dropped, 0, outliers, swaps, missing)
 
 
@@ -216,7 +221,7 @@ def _unswap(joints, last, noise, ratio):
 @numba.njit(cache=True)
 def _step(t, joints, last, last_time, confirmed, lengths, counts, limits):
     """Clean one frame ``joints`` (15, 3) at time ``t`` in place, updating the state arrays; the
-    numbers of samples rejected and of limb swaps undone."""
+    numbers of samples rejected, of limb swaps undone and of joints missing after it."""
     reach, max_speed, noise, bone_change, ratio = limits[0], limits[1], limits[2], limits[3], limits[4]
     for j in range(joints.shape[0]):
         if not (np.isfinite(joints[j, 0]) and np.isfinite(joints[j, 1]) and np.isfinite(joints[j, 2])):
@@ -251,12 +256,15 @@ def _step(t, joints, last, last_time, confirmed, lengths, counts, limits):
                 outliers += 1
         lengths[b, counts[b] % WINDOW] = length
         counts[b] += 1
+    missing = 0
     for j in range(joints.shape[0]):
         if joints[j, 0] == joints[j, 0]:
             confirmed[j] = near[j]
             last[j, :] = joints[j, :]
             last_time[j] = t
-    return outliers, swaps
+        else:
+            missing += 1
+    return outliers, swaps, missing
 
 
 @numba.njit(cache=True)
@@ -264,7 +272,7 @@ def _clean_batch(times, positions, last, last_time, confirmed, lengths, counts, 
     """`_step` over N frames (N, 15, 3) in place; the total numbers of rejections and swaps."""
     outliers, swaps = 0, 0
     for i in range(times.shape[0]):
-        o, s = _step(times[i], positions[i], last, last_time, confirmed, lengths, counts, limits)
+        o, s, _ = _step(times[i], positions[i], last, last_time, confirmed, lengths, counts, limits)
         outliers += o
         swaps += s
     return outliers, swaps

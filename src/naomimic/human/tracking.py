@@ -6,8 +6,8 @@ w = 3 s^2 - 2 s^3 of s = (lost - hold) / ease, to where it would be on a person 
 (`standing`: the built-in standing pose at the body's place, heading and size). A person who has
 left the view thus ends with the robot standing, feet down, arms by its sides; a joint back in view
 is taken at once (the One Euro filter downstream smooths the step). A joint never seen starts at
-the standing pose. `TrackingLoss` does it frame by frame for streams, `fill_lost` for a whole clip;
-both compute the same thing.
+the standing pose. `hold_lost` does it for one frame from a streaming `Cleaner`'s memory of each
+joint (its last accepted position and time), `fill_lost` for a whole clip; both compute the same thing.
 """
 
 from __future__ import annotations
@@ -57,41 +57,24 @@ def standing(joints: np.ndarray) -> np.ndarray:
     return body + np.array([centre[0], centre[1], joints[FEET, 2].min() - body[FEET, 2].min()])
 
 
-def _ease(held: np.ndarray, lost: np.ndarray, hold: float, ease: float) -> np.ndarray:
-    """``held`` (15, 3): the last positions (NaN: never seen), ``lost`` (15,): s since each was seen."""
+def hold_lost(last: np.ndarray, lost: np.ndarray, hold: float = HOLD, ease: float = EASE) -> np.ndarray:
+    """The joints (15, 3) to imitate, from each one's ``last`` position (15, 3; NaN: never seen) and the
+    seconds ``lost`` (15,) since it was there (0: it is)."""
+    if not (lost > hold).any():
+        return last
     s = np.clip((lost - hold) / ease, 0.0, 1.0)
-    if not s.any():
-        return held
     w = (s * s * (3.0 - 2.0 * s))[:, None]
-    rest = standing(held)
-    return np.where(np.isnan(held), rest, held + w * (rest - held))
-
-
-class TrackingLoss:
-    """``tracking(t, joints)`` -> joints (15, 3) with the lost ones held, then eased to standing."""
-
-    def __init__(self, hold: float = HOLD, ease: float = EASE):
-        self.hold, self.ease = hold, ease
-        self.held = np.full((len(JOINTS), 3), np.nan)
-        self.seen = np.full(len(JOINTS), -np.inf)  # time each joint was last there (s)
-
-    def __call__(self, t: float, joints: np.ndarray) -> np.ndarray:
-        there = ~np.isnan(joints).any(axis=1)
-        if there.all():
-            self.held[:], self.seen[:] = joints, t
-            return joints
-        self.held[there], self.seen[there] = joints[there], t
-        return _ease(self.held.copy(), t - self.seen, self.hold, self.ease)
+    rest = standing(last)
+    return np.where(np.isnan(last), rest, last + w * (rest - last))
 
 
 def fill_lost(skeleton: Skeleton, hold: float = HOLD, ease: float = EASE) -> Skeleton:
-    """`TrackingLoss` over a whole clip."""
+    """`hold_lost` over a whole clip."""
     there = ~np.isnan(skeleton.positions).any(axis=-1)
     if there.all():
         return skeleton
     lost = lost_for(skeleton)
     last = np.maximum.accumulate(np.where(there, np.arange(len(there))[:, None], -1), axis=0)
     held = np.where((last >= 0)[..., None], skeleton.positions[np.maximum(last, 0), np.arange(len(JOINTS))], np.nan)
-    out = np.array([frame if ok.all() else _ease(frame, since, hold, ease)
-                    for frame, since, ok in zip(held, lost, there)])
+    out = np.array([hold_lost(frame, since, hold, ease) for frame, since in zip(held, lost)])
     return Skeleton(skeleton.times, out, skeleton.source)

@@ -279,9 +279,13 @@ class Solver:
         """One frame: ``targets`` (12, 3) m in `TARGETS` order, ``floor`` normal (torso frame) -> q (26,)."""
         out = np.empty(len(self.neutral))
         prev = self.neutral if previous is None else previous
-        solve_frame(targets, floor, prev, self.lo, self.hi, self.sign, self.arms, self.legs,
-                    self.phi, self.ankle_table, out)
+        solve_frame(targets, floor, prev, *self.arrays, out)
         return out
+
+    @property
+    def arrays(self) -> tuple:
+        """The compiled `solve_frame`'s per-robot arguments, after the frame's targets, floor and previous."""
+        return self.lo, self.hi, self.sign, self.arms, self.legs, self.phi, self.ankle_table
 
     def solve_batch(self, targets: np.ndarray, floors: np.ndarray | None = None,
                     previous: np.ndarray | None = None) -> np.ndarray:
@@ -290,8 +294,7 @@ class Solver:
         if floors is None:
             floors = np.broadcast_to(np.array([0.0, 0.0, 1.0]), (len(targets), 3))
         prev = self.neutral if previous is None else np.asarray(previous, float)
-        return solve_batch(targets, np.ascontiguousarray(floors, dtype=float), prev, self.lo, self.hi,
-                           self.sign, self.arms, self.legs, self.phi, self.ankle_table)
+        return solve_batch(targets, np.ascontiguousarray(floors, dtype=float), prev, *self.arrays)
 
 
 def _first_joints(robot: Robot, limb: tuple[str, ...]) -> np.ndarray:

@@ -106,7 +106,33 @@ def _mul(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
 
 
 @numba.njit(cache=True)
-def _link_frames(q, base, rows, nrows, qidx, qsign, mirrored, lchain, lrow, C):
+def rotate(R: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """R (3, 3) @ v (3,) in compiled code, unrolled (numba's @ calls BLAS, slow for 3-vectors)."""
+    return np.array([R[0, 0] * v[0] + R[0, 1] * v[1] + R[0, 2] * v[2],
+                     R[1, 0] * v[0] + R[1, 1] * v[1] + R[1, 2] * v[2],
+                     R[2, 0] * v[0] + R[2, 1] * v[1] + R[2, 2] * v[2]])
+
+
+@numba.njit(cache=True)
+def transform(T: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """The point v (3,) of frame T (4, 4) in T's parent frame, in compiled code."""
+    return rotate(T[:3, :3], v) + T[:3, 3]
+
+
+@numba.njit(cache=True)
+def rotated_com(R: np.ndarray, F: np.ndarray, coms: np.ndarray, masses: np.ndarray) -> np.ndarray:
+    """R @ the whole-body CoM (3,) for link frames ``F`` (L, 4, 4), link CoMs (L, 3) and masses (L,)
+    (eq. 21), in compiled code."""
+    com = np.zeros(3)
+    for l in range(len(masses)):
+        c = coms[l]
+        for i in range(3):
+            com[i] += masses[l] * (F[l, i, 0] * c[0] + F[l, i, 1] * c[1] + F[l, i, 2] * c[2] + F[l, i, 3])
+    return rotate(R, com / masses.sum())
+
+
+@numba.njit(cache=True)
+def link_frames(q, base, rows, nrows, qidx, qsign, mirrored, lchain, lrow, C):
     """Every link frame (N, 1 + L, 4, 4) (torso first) from the DH chains; see `Kinematics`."""
     n_frames, n_links = q.shape[0], lchain.shape[0]
     out = np.empty((n_frames, n_links + 1, 4, 4))
@@ -138,7 +164,7 @@ class Kinematics:
     """FK workspace for one robot version: link frames, named points and CoM from joint vectors.
 
     The chains are packed into arrays once (rows padded to the longest chain) for the compiled
-    `_link_frames`, which serves one frame and N frames alike."""
+    `link_frames`, which serves one frame and N frames alike."""
 
     def __init__(self, robot: Robot):
         self.robot = robot
@@ -184,8 +210,13 @@ class Kinematics:
 
     def frames(self, q: np.ndarray) -> np.ndarray:
         """Every link frame (N, L, 4, 4) in the torso frame, links in `link_names` order."""
-        return _link_frames(np.ascontiguousarray(np.atleast_2d(q), dtype=float), self._base, self._rows,
-                            self._nrows, self._qidx, self._qsign, self._mirrored, self._lchain, self._lrow, self._C)
+        return link_frames(np.ascontiguousarray(np.atleast_2d(q), dtype=float), *self.chain)
+
+    @property
+    def chain(self) -> tuple[np.ndarray, ...]:
+        """The packed chains, the arguments of the compiled `link_frames` after the joint vectors."""
+        return (self._base, self._rows, self._nrows, self._qidx, self._qsign, self._mirrored, self._lchain,
+                self._lrow, self._C)
 
     def link_index(self, name: str) -> int:
         return self._index[name]
