@@ -79,13 +79,17 @@ class Simulation:
         self._torso = self.model.body("torso").id
         self._floor = self.model.geom("floor").id
         self._feet = np.array([self.model.body(mjcf.foot(self.robot, s)).id for s in "LR"])
-        self._soles = [self.model.site(f"{s}Sole").id for s in "LR"]
+        self._soles = np.array([self.model.site(f"{s}Sole").id for s in "LR"])
+        self._hinge = self._qpos >= 0
+        self._fall_geoms = ~np.isin(self.model.geom_bodyid, self._feet)  # a geom whose floor contact is a fall
+        self._fall_geoms[self._floor] = False
+        self._timestep = float(self.model.opt.timestep)
         self.command = np.zeros(len(names))
         self._until = 0.0  # the simulated time the commands so far asked for (s)
 
     @property
     def timestep(self) -> float:
-        return float(self.model.opt.timestep)
+        return self._timestep
 
     def reset(self, q: np.ndarray) -> Measurement:
         """Stand still in pose ``q``: the lower sole flat on the floor, the torso oriented to match."""
@@ -114,7 +118,7 @@ class Simulation:
         self.command = np.asarray(command, float)
         self.data.ctrl[self._ctrl] = self.command[self._actuated]
         self._until += duration
-        while self.data.time < self._until - 0.5 * self.timestep:
+        while self.data.time < self._until - 0.5 * self._timestep:
             mujoco.mj_step(self.model, self.data)
         if not np.all(np.isfinite(self.data.qpos)):
             raise FloatingPointError(f"the simulation diverged at t = {self.data.time:.3f} s")
@@ -123,23 +127,20 @@ class Simulation:
     def measure(self) -> Measurement:
         d = self.data
         q = self.command.copy()
-        hinge = self._qpos >= 0
-        q[hinge] = d.qpos[self._qpos[hinge]]
+        q[self._hinge] = d.qpos[self._qpos[self._hinge]]
         R = d.site_xmat[self._imu].reshape(3, 3).copy()
         return Measurement(float(d.time), q, R, d.sensordata[self._gyro:self._gyro + 3].copy(),
                            d.sensordata[self._accel:self._accel + 3].copy(), d.sensordata[self._fsr].copy())
 
     def fallen(self) -> bool:
         """A body that is not a foot touching the floor, or the CoM tipped beyond 45 deg over the soles."""
-        soles = np.array([self.data.site_xpos[s] for s in self._soles])
+        soles = self.data.site_xpos[self._soles]
         down = soles[soles[:, 2] < soles[:, 2].min() + 0.02]  # the sole(s) on or nearest the floor
         lean = self.data.subtree_com[self._torso] - down.mean(axis=0)
         if math.atan2(math.hypot(lean[0], lean[1]), lean[2]) > FALL_TILT:
             return True
         pairs = self.data.contact.geom[: self.data.ncon]
-        touching = np.where(pairs[:, 0] == self._floor, pairs[:, 1], np.where(pairs[:, 1] == self._floor, pairs[:, 0], -1))
-        bodies = self.model.geom_bodyid[touching[touching >= 0]]
-        return bool(np.any(~np.isin(bodies, self._feet)))
+        return bool(self._fall_geoms[pairs[(pairs == self._floor).any(axis=1)]].any())
 
     def sole_heights(self) -> np.ndarray:
         """Ground truth (not a sensor): heights (m) of the L and R sole centres above the floor."""
