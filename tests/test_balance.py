@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from naomimic.balance.compliance import Compliance
-from naomimic.balance.contact import MIN_KNEE, place_feet
+from naomimic.balance.contact import MIN_KNEE, place_feet, upright
 from naomimic.balance.pid import PID, Gains
 from naomimic.balance.state import Estimator
 from naomimic.balance.support import Hull, Support, SupportDetector, margin, support_polygon
@@ -61,6 +61,21 @@ def test_the_cached_hull_is_always_the_hull_of_moving_feet():
             np.testing.assert_array_equal(np.roll(expected, -shift, axis=0), got)
             probe = points.mean(axis=0) + rng.normal(0.0, 0.05, 2)
             assert margin(got, probe) == pytest.approx(margin(expected, probe), abs=1e-12)
+
+
+def test_upright_limits_the_lean_and_keeps_the_legs_on_the_floor_as_they_were():
+    targets, _ = mapping().frame(MOTION.positions[0])
+    bent = np.array([math.sin(1.1) * 0.6, math.sin(1.1) * -0.8, math.cos(1.1)])  # 63 deg, diagonal
+    out, floor = upright(targets, bent, math.radians(35.0))
+    assert math.degrees(math.acos(floor[2])) == pytest.approx(35.0)
+    legs = [TARGETS.index(s + j) for s in "LR" for j in ("Knee", "Ankle")]
+    hips = [TARGETS.index(s + "Hip") for s in "LR"]
+    np.testing.assert_array_equal(np.delete(out, legs, axis=0), np.delete(targets, legs, axis=0))
+    for t, f in ((targets, bent), (out, floor)):  # each leg point's height over the hips, along the floor normal
+        heights = (t[legs] - t[hips].mean(axis=0)) @ f
+        np.testing.assert_allclose(heights, (targets[legs] - targets[hips].mean(axis=0)) @ bent, atol=1e-12)
+    same, kept = upright(targets, np.array([0.0, 0.0, 1.0]), math.radians(35.0))
+    assert same is targets and kept[2] == 1.0
 
 
 def test_pid_anti_windup_and_no_derivative_kick():

@@ -57,6 +57,32 @@ def test_a_real_clip_is_imitated_without_falling(shared_mocap):
     assert not s["fell"] and s["mean_direction_similarity"] > 0.95 and s["min_gcom_margin_m"] > 0.02
 
 
+def test_a_person_caught_leaning_on_one_leg_does_not_tip_the_robot_at_the_start(shared_mocap):
+    """The Pose2Sim beam trial starts mid-balance: the robot starts with its weight over its feet."""
+    from naomimic.sources import read_motion
+
+    skeleton = read_motion(shared_mocap / "pose2sim/S00_P00_T01_BalancingTrial_0-100.trc")
+    result = simulate(skeleton)
+    assert np.degrees(np.abs(result.status[0].theta)).max() < 2.0
+    assert not result.fell
+
+
+def test_a_deep_diagonal_bend_is_imitated_within_the_lean_the_robot_can_hold(shared_mocap):
+    """CMU 13_29's windmill toe touches (the trunk 70 deg from vertical): the robot leans less, stays up."""
+    from naomimic.balance.ankle import MAX_TILT
+    from naomimic.sources import read_motion
+
+    skeleton = read_motion(shared_mocap / "cmu/CMU_13_29.bvh")
+    t = skeleton.times - skeleton.times[0]
+    window = (t >= 15.5) & (t <= 18.5)
+    result = simulate(Skeleton(skeleton.times[window], skeleton.positions[window], skeleton.source))
+    assert not result.fell
+    from naomimic.sim.simulation import upright_orientation
+
+    tilt = np.array([np.arccos(upright_orientation(q, "v6")[2, 2]) for q in result.measured[::10]])  # feet flat
+    assert np.degrees(tilt.max()) > 25.0 and tilt.max() < MAX_TILT + np.radians(8.0)  # it bends, within reach
+
+
 def test_closed_loop_feedback_settles_a_tilt_faster_than_the_servos_alone():
     experiment = StepExperiment("double")
     closed, opened = experiment.run(closed_loop=True), experiment.run(closed_loop=False)

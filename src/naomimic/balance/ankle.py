@@ -47,12 +47,16 @@ from ..robot.description import Robot
 from ..robot.ik import Solver, solve_frame
 from ..robot.kinematics import kinematics, link_frames, rotate
 from .compliance import Compliance
-from .contact import MIN_KNEE, place
+from .contact import MIN_KNEE, place, upright
 from .pid import PID, Gains
 from .state import BodyState, Estimator, ground
 from .support import Hull, Support, margin
 
 LIMIT = math.radians(25.0)  # largest ankle correction per axis (rad)
+# While balancing, the torso leans at most this from the vertical: a person's deep or diagonal bend
+# (CMU 13_29's windmill toe touches lean the trunk 70 deg), imitated fully with the feet planted, drives
+# a hip roll to its limit, where the roll correction has no room left, and the robot tips over sideways.
+MAX_TILT = math.radians(35.0)
 # The body can follow the person only as fast as its balance allows: in a closed loop the skeleton is
 # low-passed at 1 Hz (a One Euro filter with beta = 0). Measured on the real clips (jumps, kicks, jumping
 # jacks), the faster default filter lets the posture change faster than the ankles can keep the CoM over
@@ -198,15 +202,15 @@ class AnkleStrategy:
         self._report = (state.com[:2], reference, polygon, inside)
 
     def solve(self, solver: Solver, targets: np.ndarray, floor: np.ndarray, previous: np.ndarray | None) -> np.ndarray:
-        """The IK (26,) of ``targets`` (12, 3) with the planted feet on the floor (`place_feet`) and the
-        feedforward: the feet moved along the floor by the shift that puts the pose's GCoM (stance sole
+        """The IK (26,) of ``targets`` (12, 3), the torso leaning at most `MAX_TILT` (`upright`), with the
+        planted feet on the floor (`place_feet`) and the feedforward: the feet moved along the floor by the shift that puts the pose's GCoM (stance sole
         flat on the floor) over the reference. The shift moves the CoM, which moves the shift a little:
         `SHIFT_ITERATIONS` rounds, in compiled code."""
         kin, e = self.estimate.kin, self.estimate
         single = self.stance if self.phase == Phase.SINGLE else -1
         stance = np.full(3, np.nan) if self.stance_offset is None else self.stance_offset
-        return _balanced_ik(np.ascontiguousarray(targets, dtype=float), np.asarray(floor, dtype=float),
-                            np.array(self.planted()), stance, self.anchor, MIN_KNEE,
+        targets, floor = upright(np.ascontiguousarray(targets, dtype=float), np.asarray(floor, dtype=float), MAX_TILT)
+        return _balanced_ik(targets, floor, np.array(self.planted()), stance, self.anchor, MIN_KNEE,
                             solver.neutral if previous is None else previous, solver.arrays, kin.chain, kin.coms,
                             kin.masses, e.feet, e.corners, e.origin, max(self.stance, 0), self.weight, self.side,
                             single, SHIFT_ITERATIONS)

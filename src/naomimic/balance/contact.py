@@ -32,6 +32,7 @@ import math
 
 import numba
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from ..robot.ik import TARGETS
 
@@ -102,6 +103,23 @@ def place(targets, floor, planted, shift, stance, anchor, min_knee, out):
         out[ankle] = ankles[s] + lower * floor
         if _norm(out[ankle] - targets[ankle]) > 0.0:
             out[knee] = _knee(targets[hip], targets[knee], out[ankle], targets[hip], targets[ankle], not planted[s])
+
+
+def upright(targets: np.ndarray, floor: np.ndarray, max_tilt: float) -> tuple[np.ndarray, np.ndarray]:
+    """(targets, floor) with the torso leaning at most ``max_tilt`` (rad) from the vertical: the floor
+    normal (torso frame) turned towards the torso's z axis, and the knees and ankles turned with it
+    about the hips' midpoint, so the legs keep their pose relative to the floor (the arms theirs
+    relative to the torso)."""
+    tilt = math.acos(min(1.0, max(-1.0, floor[2])))
+    if tilt <= max_tilt:
+        return targets, floor
+    axis = np.array([floor[1], -floor[0], 0.0]) / math.hypot(floor[0], floor[1])  # floor x z: turns it to z
+    turn = Rotation.from_rotvec((tilt - max_tilt) * axis).as_matrix()
+    out = targets.copy()
+    centre = targets[_LEGS[:, 0]].mean(axis=0)
+    moved = _LEGS[:, 1:].ravel()
+    out[moved] = (targets[moved] - centre) @ turn.T + centre
+    return out, turn @ floor
 
 
 def place_feet(targets: np.ndarray, floor: np.ndarray, planted: tuple[bool, bool],

@@ -69,10 +69,18 @@ class SimulationResult:
 
 
 def start(sim: Simulation, retargeter: Retargeter, frame: np.ndarray):
-    """Stand ``sim`` at rest in the pose of the human ``frame`` (15, 3), both feet planted; the
-    retargeter's safety layer starts from there. Returns the first `Measurement`."""
+    """Stand ``sim`` at rest in the pose of the human ``frame`` (15, 3), both feet planted and, with a
+    balancer, the weight over them (its feedforward: a person caught leaning would otherwise tip the
+    robot before its first command); the retargeter's safety layer starts from there. Returns the
+    first `Measurement`."""
     targets, floor = mapping(sim.version).frame(frame)
-    m = sim.reset(solver(sim.version).solve(place_feet(targets, floor, (True, True)), floor))
+    ik = solver(sim.version)
+    m = sim.reset(ik.solve(place_feet(targets, floor, (True, True)), floor))
+    balancer = retargeter.balancer
+    if balancer is not None:
+        balancer.plan(Support.DOUBLE, m.q, m.torso, m.fsr, 0.0)
+        m = sim.reset(balancer.solve(ik, targets, floor, m.q))
+        balancer.plan(Support.DOUBLE, m.q, m.torso, m.fsr, 0.0)  # its first reading is of this pose
     retargeter.safety.reset(m.q)
     return m
 
