@@ -1,6 +1,6 @@
 """naomimic latency bench: frame arrival -> command on the wire, per output; and the NAOqi streaming call.
 
-    cd /work/main && .venv/bin/python bench/latency.py        (needs qi for the NAOqi rows; ~90 s)
+    cd /work/main && .venv/bin/python bench/latency.py        (needs qi for the NAOqi rows; ~3 min)
 
 Table 1, the added latency (frame picked up -> command out), p50 and p99 in ms, target p99 <= 2 ms:
 - file: `Retargeter` (no balancer: a file has no sensors) + one CSV row written per frame;
@@ -180,11 +180,16 @@ def main() -> None:
         print("| NAOqi stand-in | - | - | - | - | - | qi not installed |")
         return
     for flags, name in (((), "NAOqi stand-in, kinematic"), (("--simulate",), "NAOqi stand-in, --simulate")):
-        result, robot, _, proc = naoqi_run(("wave", "arms_up", "one_leg_left"), *flags)
-        proc.terminate()
-        proc.wait()
-        first = np.isfinite(result.added)
-        print(row(name, result.added[first], result.age[first], f"ended: {result.ended}"))
+        added, age, ended = [], [], set()
+        for _ in range(REPEATS):
+            result, robot, _, proc = naoqi_run(("wave", "arms_up", "one_leg_left"), *flags)
+            proc.terminate()
+            proc.wait()
+            first = np.isfinite(result.added)
+            added += list(result.added[first])
+            age += list(result.age[first])
+            ended.add(result.ended)
+        print(row(name, added, age, f"ended: {', '.join(sorted(ended))} ({REPEATS} runs)"))
     print("\n| streaming call | call p50 ms | call p99 ms | lag ms | RMS error deg | roughness | notes |")
     print("|---|---|---|---|---|---|---|")
     for line in streaming_calls():
