@@ -11,7 +11,7 @@ from naomimic.balance.ankle import Phase
 from naomimic.human.skeleton import Skeleton
 from naomimic.sim.loop import simulate
 from naomimic.sim.step_response import StepExperiment
-from naomimic.sources.builtin import builtin_motion, timeline
+from naomimic.sources.builtin import builtin_motion
 
 
 @pytest.fixture(scope="module")

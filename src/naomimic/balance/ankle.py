@@ -5,9 +5,10 @@ theta = atan2(GCoM - reference, h), h the CoM height above the stance sole, per 
 heading frame; the reference is the centre of the support polygon. The feedback acts on the tilt of
 the pendulum's capture point, theta + theta_dot / omega with omega = sqrt(g / h) (the LIPM point over
 which the CoM would come to rest), which brakes a CoM that is still inside the polygon but moving out. Two parts:
-- feedforward (`shift`): the commanded pose's own GCoM, computed with its stance sole flat on the
+- feedforward (`solve`): the commanded pose's own GCoM, computed with its stance sole flat on the
   floor, is moved over the reference by moving the feet targets the other way along the floor before
-  the IK (`contact.place_feet`), so each leg is solved for it within its own limits;
+  the IK (`contact.place_feet`), so each leg is solved for it within its own limits; the torso leans
+  at most `MAX_TILT` from the vertical (`contact.upright`);
 - feedback (`correct`): a PID per axis on the *measured* theta, which then carries only what the model
   misses (servo sag, dynamics), gives an ankle rotation, pitch b (> 0 moves the CoM back) and roll
   a (> 0 moves it left).
@@ -203,9 +204,9 @@ class AnkleStrategy:
 
     def solve(self, solver: Solver, targets: np.ndarray, floor: np.ndarray, previous: np.ndarray | None) -> np.ndarray:
         """The IK (26,) of ``targets`` (12, 3), the torso leaning at most `MAX_TILT` (`upright`), with the
-        planted feet on the floor (`place_feet`) and the feedforward: the feet moved along the floor by the shift that puts the pose's GCoM (stance sole
-        flat on the floor) over the reference. The shift moves the CoM, which moves the shift a little:
-        `SHIFT_ITERATIONS` rounds, in compiled code."""
+        planted feet on the floor (`place_feet`) and the feedforward: the feet moved along the floor by
+        the shift that puts the pose's GCoM (stance sole flat on the floor) over the reference. The shift
+        moves the CoM, which moves the shift a little: `SHIFT_ITERATIONS` rounds, in compiled code."""
         kin, e = self.estimate.kin, self.estimate
         single = self.stance if self.phase == Phase.SINGLE else -1
         stance = np.full(3, np.nan) if self.stance_offset is None else self.stance_offset
