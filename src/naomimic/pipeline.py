@@ -114,7 +114,6 @@ def retarget(skeleton: Skeleton, version: str = DEFAULT_VERSION, *, rate: float 
                       load_robot(version).joint_names)
 
 
-
 class Retargeter:
     """Streaming: ``retargeter(t, joints)`` with one skeleton frame (15, 3) -> a safe command (26,).
 
@@ -151,8 +150,7 @@ class Retargeter:
             q = self.solver.solve(targets, floor, self.previous)
         else:
             human = self.support(joints)
-            self.balancer.plan(human, measurement.q, measurement.torso, measurement.fsr, dt,
-                                         self.support.weight)
+            self.balancer.plan(human, measurement.q, measurement.torso, measurement.fsr, dt, self.support.weight)
             q = self.balancer.solve(self.solver, targets, floor, self.previous)
         self.previous = q
         if self.balancer is not None:
