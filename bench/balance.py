@@ -6,7 +6,8 @@ Table 1: the step-response experiment (`naomimic step-response`) per phase, clos
 against the seed's settling times (2.4 s double, 0.75 s single pitch, 2.7 s single roll).
 Table 2: every clip of ../shared/mocap (all formats naomimic reads) and the built-in motion in the
 simulator, balance on and off: falls, the GCoM margin, time in single support (person vs robot),
-direction similarity and the realtime factor (simulated s per wall-clock s, one core).
+direction similarity and the realtime factor (simulated s per wall-clock s, one core), with the
+physics alone as its baseline (MuJoCo stepping the standing robot, no controller).
 """
 
 from __future__ import annotations
@@ -14,13 +15,16 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import statistics
 import sys
+import time
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from naomimic.errors import InputError  # noqa: E402
 from naomimic.sim.loop import simulate  # noqa: E402
+from naomimic.sim.simulation import Simulation  # noqa: E402
 from naomimic.sim.step_response import StepExperiment  # noqa: E402
 from naomimic.sources import motion_files, read_motion  # noqa: E402
 from naomimic.sources.builtin import builtin_motion  # noqa: E402
@@ -71,6 +75,27 @@ def fall_table(mocap: Path) -> list[str]:
     return rows
 
 
+def physics_line(chunks: int = 20, steps: int = 200) -> str:
+    """The realtime factor of MuJoCo alone on the standing robot: median over ``chunks`` of ``steps``."""
+    import mujoco
+
+    from naomimic.pipeline import Retargeter
+    from naomimic.sim.loop import start
+
+    sim = Simulation()
+    start(sim, Retargeter(), builtin_motion(segments=("stand",)).positions[0])
+    times = []
+    for _ in range(chunks):
+        began = time.perf_counter()
+        for _ in range(steps):
+            mujoco.mj_step(sim.model, sim.data)
+        times.append((time.perf_counter() - began) / steps)
+    step = statistics.median(times)
+    integrator = mujoco.mjtIntegrator(sim.model.opt.integrator).name.removeprefix("mjINT_")
+    return (f"Physics alone (MuJoCo {integrator} at {1000 * sim.timestep:g} ms, the standing robot, no controller): "
+            f"{1000 * step:.3f} ms a step, {sim.timestep / step:.1f} x real time.")
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--mocap", type=Path, default=Path(__file__).resolve().parents[2] / "shared" / "mocap")
@@ -80,6 +105,8 @@ def main() -> None:
     print("\n".join(step_table(args.tilt)))
     print()
     print("\n".join(fall_table(args.mocap)))
+    print()
+    print(physics_line())
 
 
 if __name__ == "__main__":

@@ -160,11 +160,16 @@ class Cleaner:
         return Report(frames, dropped, 0, outliers, swaps, missing)
 
 
+def last_seen(skeleton: Skeleton) -> np.ndarray:
+    """(N, 15) int: per frame and joint, the frame where the joint was last there (not NaN), -1 if never."""
+    seen = ~np.isnan(skeleton.positions).any(axis=-1)
+    return np.maximum.accumulate(np.where(seen, np.arange(len(seen))[:, None], -1), axis=0)
+
+
 def lost_for(skeleton: Skeleton) -> np.ndarray:
     """(N, 15): per frame and joint, the seconds since the joint was last there (not NaN): 0 where it
     is, inf where it has not been yet."""
-    seen = ~np.isnan(skeleton.positions).any(axis=-1)
-    last = np.maximum.accumulate(np.where(seen, np.arange(len(seen))[:, None], -1), axis=0)
+    last = last_seen(skeleton)
     since = skeleton.times[:, None] - skeleton.times[np.maximum(last, 0)]
     return np.where(last < 0, np.inf, since)
 

@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from .cleanup import lost_for
+from .cleanup import last_seen, lost_for
 from .skeleton import INDEX, JOINTS, Skeleton
 
 HOLD = 1.0  # s a lost joint holds its last position
@@ -73,8 +73,7 @@ def fill_lost(skeleton: Skeleton, hold: float = HOLD, ease: float = EASE) -> Ske
     there = ~np.isnan(skeleton.positions).any(axis=-1)
     if there.all():
         return skeleton
-    lost = lost_for(skeleton)
-    last = np.maximum.accumulate(np.where(there, np.arange(len(there))[:, None], -1), axis=0)
+    lost, last = lost_for(skeleton), last_seen(skeleton)
     held = np.where((last >= 0)[..., None], skeleton.positions[np.maximum(last, 0), np.arange(len(JOINTS))], np.nan)
     out = np.array([hold_lost(frame, since, hold, ease) for frame, since in zip(held, lost)])
     return Skeleton(skeleton.times, out, skeleton.source)

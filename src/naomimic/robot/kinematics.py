@@ -132,6 +132,15 @@ def rotated_com(R: np.ndarray, F: np.ndarray, coms: np.ndarray, masses: np.ndarr
 
 
 @numba.njit(cache=True)
+def _centres_of_mass(F: np.ndarray, coms: np.ndarray, masses: np.ndarray) -> np.ndarray:
+    """`rotated_com` (torso frame) of each of N frames' link frames ``F`` (N, L, 4, 4) -> (N, 3)."""
+    out, torso = np.empty((F.shape[0], 3)), np.eye(3)
+    for n in range(F.shape[0]):
+        out[n] = rotated_com(torso, F[n], coms, masses)
+    return out
+
+
+@numba.njit(cache=True)
 def link_frames(q, base, rows, nrows, qidx, qsign, mirrored, lchain, lrow, C):
     """Every link frame (N, 1 + L, 4, 4) (torso first) from the DH chains; see `Kinematics`."""
     n_frames, n_links = q.shape[0], lchain.shape[0]
@@ -234,8 +243,7 @@ class Kinematics:
     def center_of_mass(self, q: np.ndarray, frames: np.ndarray | None = None) -> np.ndarray:
         """Whole-body CoM (N, 3) in the torso frame (eq. 21): sum(m_i r_i) / sum(m_i)."""
         F = self.frames(q) if frames is None else frames
-        r = np.einsum("nlij,lj->nli", F[..., :3, :3], self.coms) + F[..., :3, 3]
-        return self.masses @ r / self.masses.sum()
+        return _centres_of_mass(np.ascontiguousarray(F), self.coms, self.masses)
 
 
 @functools.cache

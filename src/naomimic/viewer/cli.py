@@ -53,8 +53,9 @@ class Session:
             self.viewer = Viewer(self.recording, host, port, verbose=False)
             print(f"viewer: {self.viewer.url}", file=sys.stderr)
         self.recorder = Recorder(self.recording, skeleton, [self.viewer.follow] if self.viewer else ())
-        self.progress = self.recorder.progress = tqdm(total=len(self.recorder.clip) if clocked else None, desc="imitate", unit="tick",
-                                                      disable=None, file=sys.stderr, leave=False)
+        total = len(self.recorder.clip) if clocked else None
+        self.progress = self.recorder.progress = tqdm(total=total, desc="imitate", unit="tick", disable=None,
+                                                      file=sys.stderr, leave=False)
 
     @classmethod
     def from_args(cls, args: argparse.Namespace, skeleton: Skeleton) -> Session:

@@ -219,8 +219,9 @@ class Recorder:
 
     def measured(self, time: float, m: Measurement, command: np.ndarray, human: np.ndarray | None = None,
                  status: BalanceStatus | None = None) -> Tick:
-        """A real robot's tick at ``time`` (s, the loop's clock): the torso turned as the IMU says, the lower sole on the floor, the soles'
-        middle over the origin, the feet on the floor where the FSRs carry load."""
+        """A real robot's tick at ``time`` (s, the loop's clock): the torso turned as the IMU says, the
+        lower sole on the floor, the soles' middle over the origin, the feet on the floor where the FSRs
+        carry load."""
         state = self.estimator(m.q, m.torso, m.fsr)
         base = np.eye(4)
         base[:3, :3] = m.torso
