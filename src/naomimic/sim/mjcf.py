@@ -25,13 +25,18 @@ import numpy as np
 from naomimic.robot.description import DEFAULT_VERSION, Joint, Robot, load_robot
 
 # ---- Project choices (not robot facts) ------------------------------------------------------------------
-# Simulation settings: HULKs' choices with their identified servo model (HULKs/hulk
-# tools/machine-learning/mujoco/model/nao.xml @ 774a8a6d). The joint and servo dynamics themselves
-# (stiffness, damping, armature, friction, torque limit) are in the description, nao.toml [servo]. The
-# description's per-joint `effort` is undocumented ("approximate continuous torque"); it is kept for the
-# URDF's <limit effort>, and the servos use the identified torque limit.
-TIMESTEP = 0.003  # s
-INTEGRATOR = "RK4"
+# The joint and servo dynamics (stiffness, damping, armature, friction, torque limit) are HULKs' identified
+# model, in the description, nao.toml [servo]. The description's per-joint `effort` is undocumented
+# ("approximate continuous torque"); it is kept for the URDF's <limit effort>, and the servos use the
+# identified torque limit.
+# Integration: HULKs run their model with RK4 at 3 ms (HULKs/hulk tools/machine-learning/mujoco/model/
+# nao.xml @ 774a8a6d). MuJoCo's implicitfast integrates the joint damping implicitly and costs one model
+# evaluation a step instead of RK4's four; at 5 ms (two steps per 10 ms control tick) it gives the same
+# closed loop: over the built-in motion's 39 s the encoders stay within 0.3 deg of RK4 at 3 ms (median
+# 0.001 deg), every clip falls or stands as with RK4, and the step responses' settling times move by
+# <= 0.02 s (bench/balance.py run with both settings), at a fifth of the physics' cost (0.074 ms a step).
+TIMESTEP = 0.005  # s
+INTEGRATOR = "implicitfast"
 # s, time constant of the RHipYawPitch = LHipYawPitch constraint: the stiffest MuJoCo advises (two steps);
 # its default 0.02 s lets the two joints differ by 2e-3 rad when the hips move.
 EQUALITY_TIMECONST = 2 * TIMESTEP

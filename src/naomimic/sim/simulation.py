@@ -14,6 +14,7 @@ import math
 from dataclasses import dataclass
 
 import mujoco
+import numba
 import numpy as np
 
 from ..robot.description import DEFAULT_VERSION, load_robot
@@ -114,7 +115,7 @@ class Simulation:
 
     def step(self, command: np.ndarray, duration: float) -> Measurement:
         """Hold joint position ``command`` (rad) for ``duration`` (s) of simulated time: physics steps
-        until the clock reaches the commanded time (so 10 ms ticks on 3 ms steps average 10 ms)."""
+        until the clock reaches the commanded time (so ticks that are no multiple of the step average their duration)."""
         self.command = np.asarray(command, float)
         self.data.ctrl[self._ctrl] = self.command[self._actuated]
         self._until += duration
@@ -134,14 +135,29 @@ class Simulation:
 
     def fallen(self) -> bool:
         """A body that is not a foot touching the floor, or the CoM tipped beyond 45 deg over the soles."""
-        soles = self.data.site_xpos[self._soles]
-        down = soles[soles[:, 2] < soles[:, 2].min() + 0.02]  # the sole(s) on or nearest the floor
-        lean = self.data.subtree_com[self._torso] - down.mean(axis=0)
-        if math.atan2(math.hypot(lean[0], lean[1]), lean[2]) > FALL_TILT:
-            return True
-        pairs = self.data.contact.geom[: self.data.ncon]
-        return bool(self._fall_geoms[pairs[(pairs == self._floor).any(axis=1)]].any())
+        d = self.data
+        return _fallen(d.site_xpos[self._soles], d.subtree_com[self._torso], d.contact.geom[: d.ncon], self._floor,
+                       self._fall_geoms)
 
     def sole_heights(self) -> np.ndarray:
         """Ground truth (not a sensor): heights (m) of the L and R sole centres above the floor."""
         return self.data.site_xpos[self._soles, 2].copy()
+
+
+@numba.njit(cache=True)
+def _fallen(soles: np.ndarray, com: np.ndarray, pairs: np.ndarray, floor: int, fall_geoms: np.ndarray) -> bool:
+    """`Simulation.fallen` on the sole sites (2, 3), the whole-body CoM (3,) and the contacts' geom pairs
+    (n, 2): the CoM's lean from the sole(s) on or within 2 cm of the lowest, and the fall geoms on ``floor``."""
+    low = min(soles[0, 2], soles[1, 2])
+    down, count = np.zeros(3), 0
+    for sole in soles:
+        if sole[2] < low + 0.02:
+            down += sole
+            count += 1
+    lean = com - down / count
+    if math.atan2(math.hypot(lean[0], lean[1]), lean[2]) > FALL_TILT:
+        return True
+    for a, b in pairs:
+        if (a == floor and fall_geoms[b]) or (b == floor and fall_geoms[a]):
+            return True
+    return False
