@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from naomimic.human.filters import OneEuro, OneEuroFilter, filter_track
+from naomimic.human.filters import OneEuroFilter, filter_track
 from naomimic.human.mapping import mapping
 from naomimic.human.skeleton import Skeleton
 from naomimic.pipeline import Retargeter, resample, retarget

@@ -91,6 +91,30 @@ def test_closed_loop_feedback_settles_a_tilt_faster_than_the_servos_alone():
     assert abs(closed.final) < abs(opened.final) + 0.002  # no worse steady state
 
 
+def test_the_torso_damping_settles_a_one_leg_sway_faster(monkeypatch):
+    import naomimic.balance.ankle as ankle
+
+    experiment = StepExperiment("single-roll")
+    damped = experiment.run()
+    monkeypatch.setattr(ankle, "TORSO_DAMPING", (0.0, 0.0))
+    undamped = experiment.run()
+    assert not damped.fell and not undamped.fell
+    assert damped.settling_time < 0.6 * undamped.settling_time and damped.overshoot < 0.5 * undamped.overshoot
+    assert abs(damped.final - undamped.final) < np.radians(0.3)  # a rate term: no new steady state
+
+
+def test_a_walk_is_imitated_standing_and_the_reference_never_jumps(shared_mocap):
+    """The treadmill C3D: steps faster than the robot can shift its weight, alternating feet. The
+    reference goes from one sole towards the other only through the centre: a jump of the reference
+    kicked the roll feedback to its limit and tipped the robot over (it fell at 9.4 s)."""
+    from naomimic.sources import read_motion
+
+    result = simulate(read_motion(shared_mocap / "c3d/treadmill_events.c3d"))
+    assert not result.fell
+    reference = np.array([s.reference for s in result.status])
+    assert np.linalg.norm(np.diff(reference, axis=0), axis=1).max() < 0.005  # m per 10 ms tick
+
+
 def test_simulate_command_writes_the_summary(tmp_path):
     out = tmp_path / "s.json"
     run = subprocess.run([sys.executable, "-m", "naomimic.cli", "simulate", "--builtin", "--json", out],

@@ -17,7 +17,6 @@ import pytest
 from naomimic.errors import InputError
 from naomimic.human.skeleton import INDEX, JOINTS, Skeleton
 from naomimic.pipeline import retarget
-from naomimic.robot.ik import solver
 from naomimic.sources import c3d, read_motion
 from naomimic.sources.builtin import builtin_motion
 

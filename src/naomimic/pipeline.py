@@ -150,7 +150,7 @@ class Retargeter:
             q = self.solver.solve(targets, floor, self.previous)
         else:
             human = self.support(joints)
-            self.balancer.plan(human, measurement.q, measurement.torso, measurement.fsr, dt, self.support.weight)
+            self.balancer.plan(human, measurement, dt, self.support.weight)
             q = self.balancer.solve(self.solver, targets, floor, self.previous)
         self.previous = q
         if self.balancer is not None:

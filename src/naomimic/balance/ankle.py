@@ -15,7 +15,10 @@ which the CoM would come to rest), which brakes a CoM that is still inside the p
 Each correction is applied to the loaded legs' ankles and undone at their hips (AnklePitch += b,
 HipPitch -= b; AnkleRoll += a, HipRoll -= a), so the legs lean as rigid bodies about the ankles while
 the torso keeps the person's orientation; in double support both legs do it (a parallelogram: the
-feet stay flat).
+feet stay flat). With the feedback, the loaded hips also damp the torso's swing on their compliant
+servos: HipPitch += d_pitch w_y, HipRoll += d_roll w_x (`TORSO_DAMPING`), w the torso's angular rate
+(rad/s, torso axes) measured by the IMU's gyro minus the rate the solved poses ask for: it resists
+only the motion that was not commanded, and is zero at rest, so it moves no steady state.
 
 Beyond the seed, the phases that keep the robot up when the person stands on one leg:
   DOUBLE  both feet planted, reference = the centre of both soles' polygon;
@@ -26,7 +29,8 @@ Beyond the seed, the phases that keep the robot up when the person stands on one
           rate| small) and the swing foot's FSRs say it carries (almost) nothing;
 The reference moves between the centre of both soles and the stance sole's centre smoothly, as
 (1 - w) double + w stance with w ramping at 1 / ``shift_time`` (towards 1 while a foot is, or is about
-to be, off the floor), so the weight shifts at a pace the servos follow.
+to be, off the floor), so the weight shifts at a pace the servos follow; a shift to the other foot
+first brings w back to 0 (the reference never jumps from one sole towards the other).
   SINGLE  the swing foot follows the person; roll and pitch PIDs on the stance ankle;
   LAND    the person put the foot down: it is lowered to the floor while the CoM stays over the
           stance sole, until its FSRs carry load; then DOUBLE.
@@ -39,6 +43,7 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numba
 import numpy as np
@@ -52,6 +57,9 @@ from .contact import MIN_KNEE, place, upright
 from .pid import PID, Gains
 from .state import BodyState, Estimator, ground
 from .support import Hull, Support, margin
+
+if TYPE_CHECKING:
+    from ..sim.simulation import Measurement
 
 LIMIT = math.radians(25.0)  # largest ankle correction per axis (rad)
 # While balancing, the torso leans at most this from the vertical: a person's deep or diagonal bend
@@ -72,6 +80,13 @@ STANCE_X = 0.02  # m: the feet's fore-aft offset is kept within this (the robot 
 STANCE_Y = (0.09, 0.14)  # m: and their lateral distance within this (hip joints are 0.10 m apart)
 UNLOADED = 0.3  # share of the weight on the swing foot's FSRs below which it may lift
 SHIFT_ITERATIONS = 3  # rounds of IK and feedforward per tick (each leaves ~1/4 of the shift's change)
+# s (rad of hip command per rad/s of torso rate), pitch and roll. The torso, on servos of 21 N m/rad, swings
+# back after each ankle correction (the step responses' overshoot). Chosen on the step-response experiment
+# (bench/balance.py, v6, with the gains tuned without it): pitch 0.05 / 0.1 / 0.2 s settled double support
+# in 0.70 / 0.60 / 1.50 s (none: 1.08 s), one-leg pitch 0.1 s in 0.45 s (none: 1.11 s); roll 0.05 / 0.1 /
+# 0.15 / 0.2 s one-leg roll in 1.13 / 1.14 / 0.71 / 1.03 s (none: 1.79 s). Beyond ~0.2 s the 10 ms tick's delay
+# makes the damping itself ring.
+TORSO_DAMPING = (0.1, 0.15)
 
 
 class Phase(enum.IntEnum):
@@ -112,7 +127,7 @@ class BalanceStatus:
 
 
 class AnkleStrategy:
-    """Per tick: ``balancer.plan(human_support, q, torso, fsr, dt)`` reads the robot, then
+    """Per tick: ``balancer.plan(human_support, measurement, dt)`` reads the robot, then
     ``balancer.solve(solver, targets, floor, previous)`` -> the IK's q, ``balancer.correct(q, dt)`` -> command."""
 
     def __init__(self, robot: Robot, gains: BalanceGains | None = None, shift_margin: float = SHIFT_MARGIN,
@@ -135,6 +150,8 @@ class AnkleStrategy:
         self._theta_last = np.full(2, np.nan)  # the last tick's theta (NaN: none yet)
         self._rate = 0.0
         self._velocity = np.zeros(2)  # d theta / dt (rad/s), filtered
+        self._gyro = np.zeros(3)  # the torso's angular rate (rad/s, torso axes), from the IMU
+        self._posed = ((-1, np.eye(3)), (-1, np.eye(3)))  # (stance sole, torso orientation) of the last 2 poses
         self._joints = {s: [robot.index(s + j) for j in ("AnklePitch", "HipPitch", "AnkleRoll", "HipRoll")]
                         for s in "LR"}
 
@@ -177,19 +194,22 @@ class AnkleStrategy:
         return (True, True)
 
     # -- control ----------------------------------------------------------------------------------------
-    def plan(self, human: Support, q: np.ndarray, torso: np.ndarray, fsr: np.ndarray, dt: float,
-             weight: Support = Support.DOUBLE) -> None:
-        """Estimate the state from encoders ``q``, IMU ``torso`` and ``fsr``; advance the phase from the
-        person's support (``human``) and where their weight is (``weight``)."""
-        state = self.estimate(q, torso, fsr)
+    def plan(self, human: Support, measurement: Measurement, dt: float, weight: Support = Support.DOUBLE) -> None:
+        """Estimate the state from the robot's ``measurement`` (encoders, IMU, FSRs); advance the phase
+        from the person's support (``human``) and where their weight is (``weight``)."""
+        torso = measurement.torso
+        state = self.estimate(measurement.q, torso, measurement.fsr)
+        self._gyro = measurement.gyro
         if self.stance_offset is None:  # the feet's placement at the start, within a safe stance, kept
             offset = torso.T @ (state.soles[0] - state.soles[1])
             self.stance_offset = np.array([np.clip(offset[0], -STANCE_X, STANCE_X),
                                            np.clip(offset[1], *STANCE_Y), offset[2]])
-        if self.stance >= 0:
-            self.side = self.stance
         step = dt / self.shift_time
-        self.weight = min(1.0, self.weight + step) if self.stance >= 0 else max(0.0, self.weight - step)
+        if self.stance >= 0 and (self.stance == self.side or self.weight == 0.0):
+            self.side = self.stance
+            self.weight = min(1.0, self.weight + step)
+        else:  # both feet, or a shift to the other foot: the reference first returns through the centre
+            self.weight = max(0.0, self.weight - step)
         single = self.stance if self.phase == Phase.SINGLE else -1
         self._theta_last, reference, self._velocity, capture = _sense(
             state.com, state.soles, state.centres, state.heading, self.weight, self.side, single, self._theta_last,
@@ -211,10 +231,23 @@ class AnkleStrategy:
         single = self.stance if self.phase == Phase.SINGLE else -1
         stance = np.full(3, np.nan) if self.stance_offset is None else self.stance_offset
         targets, floor = upright(np.ascontiguousarray(targets, dtype=float), np.asarray(floor, dtype=float), MAX_TILT)
-        return _balanced_ik(targets, floor, np.array(self.planted()), stance, self.anchor, MIN_KNEE,
-                            solver.neutral if previous is None else previous, solver.arrays, kin.chain, kin.coms,
-                            kin.masses, e.feet, e.corners, e.origin, max(self.stance, 0), self.weight, self.side,
-                            single, SHIFT_ITERATIONS)
+        foot = max(self.stance, 0)
+        q, torso = _balanced_ik(targets, floor, np.array(self.planted()), stance, self.anchor, MIN_KNEE,
+                                solver.neutral if previous is None else previous, solver.arrays, kin.chain, kin.coms,
+                                kin.masses, e.feet, e.corners, e.origin, foot, self.weight, self.side, single,
+                                SHIFT_ITERATIONS)
+        self._posed = self._posed[1:] + ((foot, torso),)
+        return q
+
+    def _posed_rate(self, dt: float) -> np.ndarray:
+        """The torso's angular rate (rad/s, torso axes) that the last two solved poses ask for, from their
+        torso orientations R on the stance sole: the axial part of R_prev^T R / dt (zero while there are
+        not two, or they stand on different soles)."""
+        (before, R0), (now, R1) = self._posed
+        if before != now or dt <= 0:
+            return np.zeros(3)
+        D = R0.T @ R1
+        return np.array([D[2, 1] - D[1, 2], D[0, 2] - D[2, 0], D[1, 0] - D[0, 1]]) / (2.0 * dt)
 
     def _room(self, q: np.ndarray, sides: str, axis: int) -> tuple[float, float]:
         """The range of a correction (``axis`` 0: pitch b, 1: roll a) that keeps the ankles, and for roll
@@ -247,6 +280,11 @@ class AnkleStrategy:
             out[hip_roll] -= a
         if self.compensate_sag:
             out = self.compliance.compensate(out, self.stance)
+        if self.feedback:  # the torso's damping: a rate term, added to the pose the servos hold, not part of it
+            swing = self._gyro - self._posed_rate(dt)
+            for side in sides:
+                out[self._joints[side][1]] += TORSO_DAMPING[0] * swing[1]
+                out[self._joints[side][3]] += TORSO_DAMPING[1] * swing[0]
         gcom, reference, polygon, inside = self._report
         self.status = BalanceStatus(self.phase, self.stance, gcom, reference, polygon, inside, self._theta,
                                     np.array([b, a]))
@@ -285,20 +323,23 @@ def _balanced_ik(targets, floor, planted, stance, anchor, min_knee, previous, ik
                  origin, foot, weight, side, single, iterations):
     """`AnkleStrategy.solve` compiled: ``ik`` the `Solver.arrays`, ``chain`` the `Kinematics.chain`."""
     shift, placed, q = np.zeros(3), np.empty_like(targets), np.empty_like(previous)
+    torso = np.eye(3)
     for _ in range(iterations):
         place(targets, floor, planted, shift, stance, anchor, min_knee, placed)
         solve_frame(placed, floor, previous, *ik, q)
-        shift += _feedforward(q[None], chain, coms, masses, feet, corners, origin, foot, weight, side, single)
-    return q
+        move, torso = _feedforward(q[None], chain, coms, masses, feet, corners, origin, foot, weight, side, single)
+        shift += move
+    return q, torso
 
 
 @numba.njit(cache=True)
 def _feedforward(q, chain, coms, masses, feet, corners, origin, foot, weight, side, single):
     """The move (torso frame, m) of the feet that puts the GCoM of the pose ``q`` (1, 26), with the
-    ``foot`` sole flat on the floor (world axes = the sole's), over the reference."""
+    ``foot`` sole flat on the floor (world axes = the sole's), over the reference; and the pose's torso
+    orientation (torso -> world) on that sole."""
     F = link_frames(q, *chain)[0]
     sole = F[feet[foot], :3, :3]  # torso -> sole
     world = np.ascontiguousarray(sole.T)
     com, soles, _, centres = ground(F, world, coms, masses, feet, corners, origin)
     _, reference = _pendulum(com, soles, centres, np.arctan2(world[1, 0], world[0, 0]), weight, side, single)
-    return rotate(sole, np.array([com[0] - reference[0], com[1] - reference[1], 0.0]))
+    return rotate(sole, np.array([com[0] - reference[0], com[1] - reference[1], 0.0])), world
