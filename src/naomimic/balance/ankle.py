@@ -80,12 +80,12 @@ STANCE_X = 0.02  # m: the feet's fore-aft offset is kept within this (the robot 
 STANCE_Y = (0.09, 0.14)  # m: and their lateral distance within this (hip joints are 0.10 m apart)
 UNLOADED = 0.3  # share of the weight on the swing foot's FSRs below which it may lift
 SHIFT_ITERATIONS = 3  # rounds of IK and feedforward per tick (each leaves ~1/4 of the shift's change)
-# s (rad of hip command per rad/s of torso rate), pitch and roll. The torso, on servos of 21 N m/rad, swings
-# back after each ankle correction (the step responses' overshoot). Chosen on the step-response experiment
-# (bench/balance.py, v6, with the gains tuned without it): pitch 0.05 / 0.1 / 0.2 s settled double support
-# in 0.70 / 0.60 / 1.50 s (none: 1.08 s), one-leg pitch 0.1 s in 0.45 s (none: 1.11 s); roll 0.05 / 0.1 /
-# 0.15 / 0.2 s one-leg roll in 1.13 / 1.14 / 0.71 / 1.03 s (none: 1.79 s). Beyond ~0.2 s the 10 ms tick's delay
-# makes the damping itself ring.
+# s (rad of hip command per rad/s of uncommanded torso rate), pitch and roll. The torso, on servos of
+# 21 N m/rad, swings back after each ankle correction (the step responses' overshoot). Chosen on the
+# step-response experiment (v6, the PID gains as tuned without it, the other axis at its chosen value;
+# settling in s, closed loop): double support, pitch 0 / 0.07 / 0.1: 1.08 / 0.64 / 0.60; one-leg pitch
+# 0 / 0.1 / 0.15: 1.11 / 0.51 / 0.65; one-leg roll 0 / 0.1 / 0.15 / 0.2 / 0.25: 1.79 / 1.12 / 0.66 / 1.02 /
+# 2.12. Beyond these the 10 ms tick's delay makes the damping itself ring.
 TORSO_DAMPING = (0.1, 0.15)
 
 

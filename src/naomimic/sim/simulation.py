@@ -6,6 +6,8 @@ advances the physics; ``measure()`` returns a `Measurement`. ``fallen()`` is the
 simulator's ground truth): any body other than a foot touching the floor, or the body tipped over,
 i.e. the line from the soles on the floor to the CoM more than 45 deg from the vertical. (The torso's
 own tilt is no fall criterion here: a person bowing 50 deg is imitated with the torso at 50 deg.)
+Every reading, the encoders included (MuJoCo's jointpos sensors), is MuJoCo's sensor evaluation at the
+start of the last physics step: one consistent instant, a step (5 ms) before the tick ends.
 """
 
 from __future__ import annotations
@@ -74,6 +76,7 @@ class Simulation:
         self._actuated = [i for i, n in enumerate(names) if n in hinges and n not in mjcf.FOLLOWERS]
         self._ctrl = np.array([self.model.actuator(names[i]).id for i in self._actuated])
         self._fsr = np.array([self.model.sensor(n).adr[0] for n in FSR_NAMES])
+        self._encoders = np.array([self.model.sensor(names[i]).adr[0] for i in np.flatnonzero(self._qpos >= 0)])
         self._gyro = self.model.sensor("imu_gyro").adr[0]
         self._accel = self.model.sensor("imu_accel").adr[0]
         self._imu = self.model.site("imu").id
@@ -128,7 +131,7 @@ class Simulation:
     def measure(self) -> Measurement:
         d = self.data
         q = self.command.copy()
-        q[self._hinge] = d.qpos[self._qpos[self._hinge]]
+        q[self._hinge] = d.sensordata[self._encoders]
         R = d.site_xmat[self._imu].reshape(3, 3).copy()
         return Measurement(float(d.time), q, R, d.sensordata[self._gyro:self._gyro + 3].copy(),
                            d.sensordata[self._accel:self._accel + 3].copy(), d.sensordata[self._fsr].copy())
