@@ -83,9 +83,9 @@ SHIFT_ITERATIONS = 3  # rounds of IK and feedforward per tick (each leaves ~1/4 
 # s (rad of hip command per rad/s of uncommanded torso rate), pitch and roll. The torso, on servos of
 # 21 N m/rad, swings back after each ankle correction (the step responses' overshoot). Chosen on the
 # step-response experiment (v6, the PID gains as tuned without it, the other axis at its chosen value;
-# settling in s, closed loop): double support, pitch 0 / 0.07 / 0.1: 1.08 / 0.64 / 0.60; one-leg pitch
-# 0 / 0.1 / 0.15: 1.11 / 0.51 / 0.65; one-leg roll 0 / 0.1 / 0.15 / 0.2 / 0.25: 1.79 / 1.12 / 0.66 / 1.02 /
-# 2.12. Beyond these the 10 ms tick's delay makes the damping itself ring.
+# settling in s, closed loop): double support, pitch 0 / 0.07 / 0.1: 1.07 / 0.65 / 0.60; one-leg pitch
+# 0 / 0.1 / 0.15: 1.11 / 0.51 / 0.68; one-leg roll 0 / 0.1 / 0.15 / 0.2 / 0.25: 1.75 / 1.12 / 0.74 / 1.28 /
+# 1.59. Beyond these the 10 ms tick's delay makes the damping itself ring.
 TORSO_DAMPING = (0.1, 0.15)
 
 

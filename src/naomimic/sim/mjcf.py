@@ -34,7 +34,8 @@ from naomimic.robot.description import DEFAULT_VERSION, Joint, Robot, load_robot
 # evaluation a step instead of RK4's four; at 5 ms (two steps per 10 ms control tick) it gives the same
 # closed loop: over the built-in motion's 39 s the encoders stay within 0.3 deg of RK4 at 3 ms (median
 # 0.001 deg), every clip falls or stands as with RK4, and the step responses' settling times move by
-# <= 0.02 s (bench/balance.py run with both settings, before the torso damping), at a fifth of the physics' cost (0.074 ms a step).
+# <= 0.02 s (bench/balance.py run with both settings, before the torso damping), at a fifth of the
+# physics' cost (0.074 ms a step).
 TIMESTEP = 0.005  # s
 INTEGRATOR = "implicitfast"
 # s, time constant of the RHipYawPitch = LHipYawPitch constraint: the stiffest MuJoCo advises (two steps);

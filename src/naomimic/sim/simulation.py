@@ -7,7 +7,7 @@ simulator's ground truth): any body other than a foot touching the floor, or the
 i.e. the line from the soles on the floor to the CoM more than 45 deg from the vertical. (The torso's
 own tilt is no fall criterion here: a person bowing 50 deg is imitated with the torso at 50 deg.)
 Every reading, the encoders included (MuJoCo's jointpos sensors), is MuJoCo's sensor evaluation at the
-start of the last physics step: one consistent instant, a step (5 ms) before the tick ends.
+start of the last physics step: one consistent instant, a step (`mjcf.TIMESTEP`) before the tick ends.
 """
 
 from __future__ import annotations
@@ -75,8 +75,9 @@ class Simulation:
         self._qpos = np.array([self.model.joint(n).qposadr[0] if n in hinges else -1 for n in names])
         self._actuated = [i for i, n in enumerate(names) if n in hinges and n not in mjcf.FOLLOWERS]
         self._ctrl = np.array([self.model.actuator(names[i]).id for i in self._actuated])
+        self._hinge = self._qpos >= 0
         self._fsr = np.array([self.model.sensor(n).adr[0] for n in FSR_NAMES])
-        self._encoders = np.array([self.model.sensor(names[i]).adr[0] for i in np.flatnonzero(self._qpos >= 0)])
+        self._encoders = np.array([self.model.sensor(names[i]).adr[0] for i in np.flatnonzero(self._hinge)])
         self._gyro = self.model.sensor("imu_gyro").adr[0]
         self._accel = self.model.sensor("imu_accel").adr[0]
         self._imu = self.model.site("imu").id
@@ -84,7 +85,6 @@ class Simulation:
         self._floor = self.model.geom("floor").id
         self._feet = np.array([self.model.body(mjcf.foot(self.robot, s)).id for s in "LR"])
         self._soles = np.array([self.model.site(f"{s}Sole").id for s in "LR"])
-        self._hinge = self._qpos >= 0
         self._fall_geoms = ~np.isin(self.model.geom_bodyid, self._feet)  # a geom whose floor contact is a fall
         self._fall_geoms[self._floor] = False
         self._timestep = float(self.model.opt.timestep)
@@ -99,8 +99,7 @@ class Simulation:
         """Stand still in pose ``q``: the lower sole flat on the floor, the torso oriented to match."""
         q = clip_to_limits(np.asarray(q, float), self.robot)
         mujoco.mj_resetData(self.model, self.data)
-        hinge = self._qpos >= 0
-        self.data.qpos[self._qpos[hinge]] = q[hinge]
+        self.data.qpos[self._qpos[self._hinge]] = q[self._hinge]
         R = upright_orientation(q, self.version)
         quat = np.empty(4)
         mujoco.mju_mat2Quat(quat, R.ravel())
@@ -118,7 +117,8 @@ class Simulation:
 
     def step(self, command: np.ndarray, duration: float) -> Measurement:
         """Hold joint position ``command`` (rad) for ``duration`` (s) of simulated time: physics steps
-        until the clock reaches the commanded time (so ticks that are no multiple of the step average their duration)."""
+        until the clock reaches the commanded time (a tick that is no multiple of the step is right on
+        average)."""
         self.command = np.asarray(command, float)
         self.data.ctrl[self._ctrl] = self.command[self._actuated]
         self._until += duration
