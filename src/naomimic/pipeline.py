@@ -54,7 +54,7 @@ class Trajectory:
 
     def direction_similarity(self) -> np.ndarray:
         """Per frame, the mean cosine between the human's and the robot's 8 limb directions (1 = same),
-        the metric of Zhang et al. 2018 (Appl. Sci. 8(10):2005)."""
+        the metric of Zhang et al. 2018 (Appl. Sci. 8(10):2005); NaN on a frame with no limb seen."""
         kin = kinematics(self.version)
         transforms = kin.link_transforms(self.q)
         points = kin.points(self.q, transforms)
@@ -66,7 +66,9 @@ class Trajectory:
                 r = points[end] - points[start]
             h = self.directions[:, TARGETS.index(row)]
             cos.append(np.einsum("ni,ni->n", h, r) / np.linalg.norm(r, axis=1))
-        return np.nanmean(np.array(cos), axis=0)
+        cos = np.array(cos)
+        seen = np.sum(~np.isnan(cos), axis=0)
+        return np.where(seen > 0, np.nansum(cos, axis=0) / np.maximum(seen, 1), np.nan)
 
     def clamped(self, tolerance: float = 1e-6) -> np.ndarray:
         """Per frame, whether an imitated joint sits at a limit of its range."""
