@@ -166,3 +166,18 @@ def test_the_fall_detector():
     import mujoco
     mujoco.mj_forward(sim.model, sim.data)
     assert sim.fallen()
+
+
+def test_planted_legs_spread_under_a_leaning_torso_do_not_turn_the_pelvis():
+    """NAO turns both legs with one HipYawPitch motor: a planted leg re-solved for a leaning torso over
+    spread feet bends its knee about the axis a zero HipYawPitch gives (it bent about the torso's y axis,
+    which asked for 4 deg of HipYawPitch here, and for up to 36 deg in the Bandai kick, which fell)."""
+    targets, _ = targets_and_floor(MOTION.positions[0])
+    lean = math.radians(30.0)
+    floor = np.array([math.sin(lean), 0.0, math.cos(lean)])  # the torso pitched forward over the feet
+    ik = solver()
+    for shift in (np.array([0.0, 0.05, 0.0]), np.array([0.03, -0.06, 0.0])):
+        out = place_feet(targets, floor, (True, True), shift, np.array([0.0, 0.14, 0.0]))
+        q = ik.solve(out, floor)
+        for s in "LR":
+            assert abs(math.degrees(q[ik.robot.index(s + "HipYawPitch")])) < 1.0

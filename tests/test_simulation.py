@@ -83,6 +83,19 @@ def test_a_deep_diagonal_bend_is_imitated_within_the_lean_the_robot_can_hold(sha
     assert np.degrees(tilt.max()) > 25.0 and tilt.max() < MAX_TILT + np.radians(8.0)  # it bends, within reach
 
 
+def test_a_fast_kick_is_imitated_standing_without_turning_the_pelvis_over_planted_feet(shared_mocap):
+    """The Bandai kick: the person kicks before the robot has shifted its weight, so the kicking leg stays
+    planted. Its knee was re-solved about the torso's y axis, which asked for 36 deg of HipYawPitch (one
+    motor turns both legs) and tipped the robot over at 11.6 s."""
+    from naomimic.sources import read_motion
+
+    result = simulate(read_motion(shared_mocap / "bandai_namco/dataset-1_kick_normal_001.bvh"))
+    assert not result.fell
+    planted = [k for k, s in enumerate(result.status) if s is not None and s.phase in (Phase.DOUBLE, Phase.SHIFT)]
+    hyp = result.command[planted][:, [result.trajectory.joint_names.index(s + "HipYawPitch") for s in "LR"]]
+    assert np.degrees(np.abs(hyp)).max() < 3.0
+
+
 def test_closed_loop_feedback_settles_a_tilt_faster_than_the_servos_alone():
     experiment = StepExperiment("double")
     closed, opened = experiment.run(closed_loop=True), experiment.run(closed_loop=False)

@@ -20,10 +20,11 @@ frame with the floor normal n:
    does, and a foot the person holds far off the floor cannot pull the robot into a deep squat (it
    touches down as far as the leg reaches);
 4. the knee is re-solved for the new hip -> ankle distance d by the law of cosines,
-   along = (T^2 - S^2 + d^2) / 2d and beside = sqrt(T^2 - along^2), bending forward: about the
-   torso's y axis for a planted leg (NAO cannot turn its pelvis over planted feet: its one
-   HipYawPitch motor turns both legs together, so a person's twist over their feet is not followed),
-   about the human's knee axis for a swing leg.
+   along = (T^2 - S^2 + d^2) / 2d and beside = sqrt(T^2 - along^2), bending forward: for a planted
+   leg about the knee axis that a zero HipYawPitch gives a leg along u = unit(ankle - hip), the
+   unit(x_torso x u) (NAO cannot turn its pelvis over planted feet: its one HipYawPitch motor turns
+   both legs together, so a person's twist over their feet is not followed), about the human's knee
+   axis for a swing leg.
 """
 
 from __future__ import annotations
@@ -49,15 +50,18 @@ def _norm(v: np.ndarray) -> float:
 @numba.njit(cache=True)
 def _knee(hip, knee, ankle, hip0, ankle0, human_axis):
     """The knee for a hip -> ``ankle`` leg of the original thigh/shin lengths, bending forward about the
-    human's knee axis n = unit(thigh x shin) if ``human_axis`` (and the human leg is bent), else about the
-    torso's y axis: the knee moves along u x n with u = unit(ankle - hip), never backwards."""
+    human's knee axis n = unit(thigh x shin) if ``human_axis`` (and the human leg is bent), else about
+    n = unit(x x u) = unit(0, -u_z, u_y), u = unit(ankle - hip), the knee axis with HipYawPitch at 0 (the
+    torso's y axis for a vertical leg): the knee moves along u x n, never backwards."""
     thigh_v, shin_v = knee - hip0, ankle0 - knee
     thigh, shin = _norm(thigh_v), _norm(shin_v)
     reach = ankle - hip
     u = reach / _norm(reach)
     d = min(_norm(reach), thigh + shin - 1e-9)
     n = np.cross(thigh_v, shin_v)
-    n = n / _norm(n) if human_axis and _norm(n) > 1e-3 * thigh * shin else np.array([0.0, 1.0, 0.0])
+    if not (human_axis and _norm(n) > 1e-3 * thigh * shin):
+        n = np.array([0.0, -u[2], u[1]])  # x x u: no yaw of the knee axis
+    n = n / _norm(n)
     bend = np.cross(u, n)
     bend = bend / _norm(bend)
     along = (thigh**2 - shin**2 + d**2) / (2.0 * d)
