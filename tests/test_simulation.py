@@ -3,6 +3,7 @@
 import json
 import subprocess
 import sys
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -104,13 +105,11 @@ def test_closed_loop_feedback_settles_a_tilt_faster_than_the_servos_alone():
     assert abs(closed.final) < abs(opened.final) + 0.002  # no worse steady state
 
 
-def test_the_torso_damping_settles_a_one_leg_sway_faster(monkeypatch):
-    import naomimic.balance.ankle as ankle
-
+def test_the_torso_damping_settles_a_one_leg_sway_faster():
     experiment = StepExperiment("single-roll")
     damped = experiment.run()
-    monkeypatch.setattr(ankle, "TORSO_DAMPING", (0.0, 0.0))
-    undamped = experiment.run()
+    tuned = experiment.gains
+    undamped = experiment.run(replace(tuned, single_roll=replace(tuned.single_roll, damping=0.0)))
     assert not damped.fell and not undamped.fell
     assert damped.settling_time < 0.6 * undamped.settling_time and damped.overshoot < 0.5 * undamped.overshoot
     assert abs(damped.final - undamped.final) < np.radians(0.3)  # a rate term: no new steady state

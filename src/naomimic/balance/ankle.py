@@ -16,7 +16,7 @@ Each correction is applied to the loaded legs' ankles and undone at their hips (
 HipPitch -= b; AnkleRoll += a, HipRoll -= a), so the legs lean as rigid bodies about the ankles while
 the torso keeps the person's orientation; in double support both legs do it (a parallelogram: the
 feet stay flat). With the feedback, the loaded hips also damp the torso's swing on their compliant
-servos: HipPitch += d_pitch w_y, HipRoll += d_roll w_x (`TORSO_DAMPING`), w the torso's angular rate
+servos: HipPitch += d_pitch w_y, HipRoll += d_roll w_x (`AxisGains.damping`), w the torso's angular rate
 (rad/s, torso axes) measured by the IMU's gyro minus the rate the solved poses ask for: it resists
 only the motion that was not commanded, and is zero at rest, so it moves no steady state.
 
@@ -80,13 +80,6 @@ STANCE_X = 0.02  # m: the feet's fore-aft offset is kept within this (the robot 
 STANCE_Y = (0.09, 0.14)  # m: and their lateral distance within this (hip joints are 0.10 m apart)
 UNLOADED = 0.3  # share of the weight on the swing foot's FSRs below which it may lift
 SHIFT_ITERATIONS = 3  # rounds of IK and feedforward per tick (each leaves ~1/4 of the shift's change)
-# s (rad of hip command per rad/s of uncommanded torso rate), pitch and roll. The torso, on servos of
-# 21 N m/rad, swings back after each ankle correction (the step responses' overshoot). Chosen on the
-# step-response experiment (v6, the PID gains as tuned without it, the other axis at its chosen value;
-# settling in s, closed loop): double support, pitch 0 / 0.07 / 0.1: 1.07 / 0.65 / 0.60; one-leg pitch
-# 0 / 0.1 / 0.15: 1.11 / 0.51 / 0.68; one-leg roll 0 / 0.1 / 0.15 / 0.2 / 0.25: 1.75 / 1.12 / 0.74 / 1.28 /
-# 1.59. Beyond these the 10 ms tick's delay makes the damping itself ring.
-TORSO_DAMPING = (0.1, 0.15)
 
 
 class Phase(enum.IntEnum):
@@ -97,19 +90,34 @@ class Phase(enum.IntEnum):
 
 
 @dataclass(frozen=True)
-class BalanceGains:
-    """Per-axis PID gains (on the capture point's tilt, rad -> rad) in double and single support."""
+class AxisGains:
+    """One axis's feedback: the PID on the capture point's tilt (rad -> rad of ankle correction) and
+    the torso damping d (s: rad of hip command per rad/s of uncommanded torso rate)."""
 
-    double_pitch: Gains
-    double_roll: Gains
-    single_pitch: Gains
-    single_roll: Gains
+    pid: Gains
+    damping: float = 0.0
+
+    @classmethod
+    def of(cls, values) -> AxisGains:
+        """From nao.toml's [kp, ki, kd, d]."""
+        kp, ki, kd, d = values
+        return cls(Gains(kp, ki, kd), d)
+
+
+@dataclass(frozen=True)
+class BalanceGains:
+    """The feedback's gains per axis in double and single support."""
+
+    double_pitch: AxisGains
+    double_roll: AxisGains
+    single_pitch: AxisGains
+    single_roll: AxisGains
 
     @classmethod
     def of(cls, robot: Robot) -> BalanceGains:
         """The gains tuned for ``robot``'s version (nao.toml [balance], by `naomimic tune`)."""
         axes = ("double_pitch", "double_roll", "single_pitch", "single_roll")
-        return cls(**{axis: Gains(*robot.balance[axis]) for axis in axes})
+        return cls(**{axis: AxisGains.of(robot.balance[axis]) for axis in axes})
 
 
 @dataclass(frozen=True)
@@ -122,8 +130,10 @@ class BalanceStatus:
     reference: np.ndarray  # (2,)
     polygon: np.ndarray  # (k, 2) the support polygon
     margin: float  # GCoM distance inside the support polygon (< 0: outside)
-    theta: np.ndarray  # (2,) pendulum tilt from the reference, (x, y)
+    theta: np.ndarray  # (2,) the pendulum's (CoM's) tilt from the reference, (x, y)
+    capture: np.ndarray  # (2,) the capture point's tilt: the PIDs' input
     correction: np.ndarray  # (2,) ankle pitch b, roll a
+    terms: np.ndarray  # (2, 3) the feedback's P, I and D terms per axis (rad, the corrections' signs)
 
 
 class AnkleStrategy:
@@ -140,16 +150,18 @@ class AnkleStrategy:
         self.compliance = Compliance(kinematics(robot.version))
         self.compensate_sag = True
         self.hull = Hull()
-        self.pitch, self.roll = PID(gains.double_pitch, LIMIT), PID(gains.double_roll, LIMIT)
+        self.pitch, self.roll = PID(gains.double_pitch.pid, LIMIT), PID(gains.double_roll.pid, LIMIT)
+        self.damping = (gains.double_pitch.damping, gains.double_roll.damping)  # (pitch, roll) s
         self.phase, self.stance = Phase.DOUBLE, -1
         self.status: BalanceStatus | None = None
         self.feedback = True  # False: the feedback output is frozen (open loop, for the step-response experiment)
         self.disturbance = np.zeros(2)  # (b, a) rad added to the corrections (the experiment's tilt)
         self.stance_offset: np.ndarray | None = None  # left - right sole offset (torso frame), see plan
         self._held = (0.0, 0.0)  # the last feedback output (b, a)
-        self._theta_last = np.full(2, np.nan)  # the last tick's theta (NaN: none yet)
+        self._theta = np.full(2, np.nan)  # the pendulum tilt, this tick once planned (NaN: none yet)
         self._rate = 0.0
         self._velocity = np.zeros(2)  # d theta / dt (rad/s), filtered
+        self._capture = np.zeros(2)  # the capture point's tilt (rad): the PIDs' input
         self._gyro = np.zeros(3)  # the torso's angular rate (rad/s, torso axes), from the IMU
         self._posed = ((-1, np.eye(3)), (-1, np.eye(3)))  # (stance sole, torso orientation) of the last 2 poses
         self._joints = {s: [robot.index(s + j) for j in ("AnklePitch", "HipPitch", "AnkleRoll", "HipRoll")]
@@ -159,8 +171,9 @@ class AnkleStrategy:
     def set_phase(self, phase: Phase, stance: int) -> None:
         self.phase, self.stance = phase, stance
         single = phase in (Phase.SINGLE, Phase.LAND)
-        self.pitch.gains = self.gains.single_pitch if single else self.gains.double_pitch
-        self.roll.gains = self.gains.single_roll if single else self.gains.double_roll
+        pitch = self.gains.single_pitch if single else self.gains.double_pitch
+        roll = self.gains.single_roll if single else self.gains.double_roll
+        self.pitch.gains, self.roll.gains, self.damping = pitch.pid, roll.pid, (pitch.damping, roll.damping)
 
     def _advance(self, human: Support, weight: Support, state: BodyState, inside: float) -> None:
         side = {Support.DOUBLE: -1, Support.LEFT: 0, Support.RIGHT: 1}
@@ -211,15 +224,14 @@ class AnkleStrategy:
         else:  # both feet, or a shift to the other foot: the reference first returns through the centre
             self.weight = max(0.0, self.weight - step)
         single = self.stance if self.phase == Phase.SINGLE else -1
-        self._theta_last, reference, self._velocity, capture = _sense(
-            state.com, state.soles, state.centres, state.heading, self.weight, self.side, single, self._theta_last,
+        self._theta, reference, self._velocity, self._capture = _sense(
+            state.com, state.soles, state.centres, state.heading, self.weight, self.side, single, self._theta,
             self._velocity, dt)
         self._rate = float(np.abs(self._velocity).max())
         polygon = self.hull(state.corners[single] if single >= 0 else state.corners.reshape(-1, 2))
         inside = margin(polygon, state.com[:2])
         stance = margin(state.corners[self.stance], state.com[:2]) if self.stance >= 0 else inside
         self._advance(human, weight, state, stance)
-        self._theta = capture
         self._report = (state.com[:2], reference, polygon, inside)
 
     def solve(self, solver: Solver, targets: np.ndarray, floor: np.ndarray, previous: np.ndarray | None) -> np.ndarray:
@@ -268,8 +280,8 @@ class AnkleStrategy:
         # b = -pid(theta_x): CoM ahead (theta_x > 0) -> b > 0 (ankles up); a = pid(theta_y): CoM left -> a < 0
         if self.feedback:
             lo, hi = self._room(q, sides, 0)
-            self._held = (-self.pitch(0.0, self._theta[0], dt, (-hi, -lo)),
-                          self.roll(0.0, self._theta[1], dt, self._room(q, sides, 1)))
+            self._held = (-self.pitch(0.0, self._capture[0], dt, (-hi, -lo)),
+                          self.roll(0.0, self._capture[1], dt, self._room(q, sides, 1)))
         b, a = self._held[0] + self.disturbance[0], self._held[1] + self.disturbance[1]
         out = q.copy()
         for side in sides:
@@ -283,11 +295,12 @@ class AnkleStrategy:
         if self.feedback:  # the torso's damping: a rate term, added to the pose the servos hold, not part of it
             swing = self._gyro - self._posed_rate(dt)
             for side in sides:
-                out[self._joints[side][1]] += TORSO_DAMPING[0] * swing[1]
-                out[self._joints[side][3]] += TORSO_DAMPING[1] * swing[0]
+                out[self._joints[side][1]] += self.damping[0] * swing[1]
+                out[self._joints[side][3]] += self.damping[1] * swing[0]
         gcom, reference, polygon, inside = self._report
         self.status = BalanceStatus(self.phase, self.stance, gcom, reference, polygon, inside, self._theta,
-                                    np.array([b, a]))
+                                    self._capture, np.array([b, a]),
+                                    np.array([[-t for t in self.pitch.terms], self.roll.terms]))
         return out
 
 

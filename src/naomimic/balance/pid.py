@@ -29,6 +29,7 @@ class PID:
 
     def reset(self, integral: float = 0.0) -> None:
         self.integral, self.derivative, self.last = integral, 0.0, None
+        self.terms = (0.0, 0.0, 0.0)  # the last output's P, I and D terms
 
     def __call__(self, reference: float, measurement: float, dt: float,
                  bounds: tuple[float, float] | None = None) -> float:
@@ -39,7 +40,8 @@ class PID:
             a = dt / (self.tau + dt)
             self.derivative += a * ((measurement - self.last) / dt - self.derivative)
         self.last = measurement
-        u = g.kp * error + g.ki * self.integral - g.kd * self.derivative
+        self.terms = (g.kp * error, g.ki * self.integral, -g.kd * self.derivative)
+        u = sum(self.terms)
         saturated = (u >= hi and error > 0) or (u <= lo and error < 0)
         if not saturated:
             self.integral += error * dt

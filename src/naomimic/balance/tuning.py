@@ -1,14 +1,15 @@
-"""Reproducible tuning of the balance PIDs on the simulated step responses.
+"""Reproducible tuning of the balance feedback on the simulated step responses.
 
-1. Ziegler-Nichols from the measured ultimate gain, as in the seed: with a P-only feedback, Kp is
-   bisected to the smallest gain Ku at which the released pendulum no longer settles (successive
-   swings of theta about its final value stop shrinking), Tu is the period of those swings, and the
-   classic rule gives Kp = 0.6 Ku, Ki = 1.2 Ku / Tu, Kd = 0.075 Ku Tu.
+1. Ziegler-Nichols from the measured ultimate gain, as in the seed: with a P-only feedback (no torso
+   damping), Kp is bisected to the smallest gain Ku at which the released pendulum no longer settles
+   (successive swings of theta about its final value stop shrinking), Tu is the period of those
+   swings, and the classic rule gives Kp = 0.6 Ku, Ki = 1.2 Ku / Tu, Kd = 0.075 Ku Tu.
 2. Refinement by optimisation of
-       cost = settling time (s) + 2 x overshoot + 5 x |steady-state error| (rad) + 100 if it fell
-   on the same experiment: a coarse grid over (Kp, Ki) with Kd = 0 (the feedback acts on the capture
-   point, which already carries the pendulum's rate), then Nelder-Mead on (log Kp, log Ki, Kd) from the
-   better of the grid's best and the Ziegler-Nichols gains. The Ziegler-Nichols gains come out too
+       cost = settling time (s) + 2 x overshoot + 10 x (overshoot beyond 10 %) + 5 x |steady-state error|
+              (rad) + 100 if it fell
+   on the same experiment: a coarse grid over (Kp, Ki, d) with Kd = 0 (the feedback acts on the capture
+   point, which already carries the pendulum's rate), then Nelder-Mead on (log Kp, log Ki, Kd, d) from
+   the better of the grid's best and the Ziegler-Nichols gains. The Ziegler-Nichols gains come out too
    aggressive for this plant (a position servo in the loop, with its own overshoot), hence the grid.
 Each axis is tuned on its own experiment (`sim.step_response`): double support pitch and roll,
 single support pitch and roll. `naomimic tune` runs it and prints the table to store in nao.toml.
@@ -22,6 +23,7 @@ from dataclasses import replace
 import numpy as np
 from scipy.optimize import minimize
 
+from .ankle import AxisGains
 from .pid import Gains
 
 FIELDS = {"double": "double_pitch", "double-roll": "double_roll", "single-pitch": "single_pitch",
@@ -36,15 +38,18 @@ def _swings(theta: np.ndarray, final: float) -> np.ndarray:
     return np.array([np.abs(d[a:b]).max() for a, b in zip(edges[:-1], edges[1:]) if b > a])
 
 
+OVERSHOOT = 0.10  # the target's overshoot, beyond which the cost rises steeply
+
+
 def cost(response) -> float:
-    return (response.settling_time + 2.0 * response.overshoot + 5.0 * abs(response.final)
-            + (100.0 if response.fell else 0.0))
+    return (response.settling_time + 2.0 * response.overshoot + 10.0 * max(0.0, response.overshoot - OVERSHOOT)
+            + 5.0 * abs(response.final) + (100.0 if response.fell else 0.0))
 
 
 def ultimate_gain(experiment, field: str, kp_max: float = 16.0, steps: int = 8) -> tuple[float, float]:
     """(Ku, Tu s) of the P-only loop, by bisection on Kp in [0, ``kp_max``]."""
     def sustained(kp: float) -> tuple[bool, float]:
-        r = experiment.run(replace(experiment.gains, **{field: Gains(kp)}))
+        r = experiment.run(replace(experiment.gains, **{field: AxisGains(Gains(kp))}))
         if r.fell:
             return True, 0.0
         swings = _swings(r.theta, r.final)
@@ -63,32 +68,35 @@ def ultimate_gain(experiment, field: str, kp_max: float = 16.0, steps: int = 8) 
     return hi, period
 
 
-def ziegler_nichols(ku: float, tu: float) -> Gains:
-    return Gains(0.6 * ku, 1.2 * ku / tu, 0.075 * ku * tu)
+def ziegler_nichols(ku: float, tu: float) -> AxisGains:
+    return AxisGains(Gains(0.6 * ku, 1.2 * ku / tu, 0.075 * ku * tu))
 
 
 GRID_KP = (0.1, 0.2, 0.4, 0.8, 1.6)
 GRID_KI = (0.0, 0.5, 1.0, 2.0)
+GRID_DAMPING = (0.0, 0.1, 0.2)  # s
 
 
-def refine(experiment, field: str, start: Gains, evaluations: int = 30) -> tuple[Gains, float]:
-    """Grid, then Nelder-Mead on (log Kp, log Ki, Kd >= 0) from the best start; the best gains and cost."""
-    def run(g: Gains) -> float:
+def refine(experiment, field: str, start: AxisGains, evaluations: int = 40) -> tuple[AxisGains, float]:
+    """Grid, then Nelder-Mead on (log Kp, log Ki, Kd >= 0, d >= 0) from the best start; the best gains
+    and their cost."""
+    def run(g: AxisGains) -> float:
         return cost(experiment.run(replace(experiment.gains, **{field: g})))
 
-    def unpack(x: np.ndarray) -> Gains:
-        return Gains(math.exp(x[0]), math.exp(x[1]), abs(x[2]))
+    def unpack(x: np.ndarray) -> AxisGains:
+        return AxisGains(Gains(math.exp(x[0]), math.exp(x[1]), abs(x[2])), abs(x[3]))
 
-    tried = {g: run(g) for g in [start] + [Gains(kp, ki) for kp in GRID_KP for ki in GRID_KI]}
+    grid = [AxisGains(Gains(kp, ki), d) for kp in GRID_KP for ki in GRID_KI for d in GRID_DAMPING]
+    tried = {g: run(g) for g in [start] + grid}
     best = min(tried, key=tried.get)
-    x0 = np.array([math.log(max(best.kp, 1e-3)), math.log(max(best.ki, 1e-3)), best.kd])
+    x0 = np.array([math.log(max(best.pid.kp, 1e-3)), math.log(max(best.pid.ki, 1e-3)), best.pid.kd, best.damping])
     result = minimize(lambda x: run(unpack(x)), x0, method="Nelder-Mead",
                       options={"maxfev": evaluations, "xatol": 1e-2, "fatol": 1e-3})
     final = unpack(result.x)
     return (final, float(result.fun)) if result.fun < tried[best] else (best, tried[best])
 
 
-def tune(phase: str, version: str = "v6", evaluations: int = 30) -> dict:
+def tune(phase: str, version: str = "v6", evaluations: int = 40) -> dict:
     """Both steps for one experiment ``phase``; a record of what was measured and chosen."""
     from ..sim.step_response import StepExperiment
 

@@ -59,7 +59,7 @@ class Robot:
     left_ankle_roll_table: np.ndarray  # rows [LAnklePitch, LAnkleRoll min, max] (rad)
     imu: dict[str, np.ndarray]
     servo: dict[str, float]  # stiffness (N m/rad), damping (N m s/rad), armature (kg m^2), friction, torque (N m)
-    balance: dict[str, tuple[float, float, float]]  # tuned PID gains (kp, ki, kd) per balance axis
+    balance: dict[str, tuple[float, float, float, float]]  # tuned gains (kp, ki, kd, damping) per balance axis
 
     @functools.cached_property
     def joint_names(self) -> tuple[str, ...]:

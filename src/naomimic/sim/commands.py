@@ -85,7 +85,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
         g = r["gains"]
         print(f"# {phase}: Ku {r['ku']:.3f}, Tu {r['tu']:.3f} s, Ziegler-Nichols {r['zn']} (cost {r['zn_cost']:.3f})"
               f" -> cost {r['cost']:.3f}")
-        print(f"{r['field']} = [{g.kp:.4f}, {g.ki:.4f}, {g.kd:.4f}]", flush=True)
+        print(f"{r['field']} = [{g.pid.kp:.4f}, {g.pid.ki:.4f}, {g.pid.kd:.4f}, {g.damping:.4f}]", flush=True)
     return 0
 
 
@@ -125,7 +125,7 @@ def register(sub, parents: dict) -> None:
     t = sub.add_parser("tune", parents=[parents["robot"]],
                        help="tune the balance PIDs (Ziegler-Nichols, then optimisation)")
     t.add_argument("--phase", action="append", choices=("double", "double-roll", "single-pitch", "single-roll"))
-    t.add_argument("--evaluations", type=int, default=30, help="simulations per axis for Nelder-Mead")
+    t.add_argument("--evaluations", type=int, default=40, help="simulations per axis for Nelder-Mead")
     t.set_defaults(run=cmd_tune)
 
     d = sub.add_parser("demo", parents=[parents["robot"]], help="the built-in motion in the simulator, with a report")

@@ -92,8 +92,8 @@ def plot_gcom(path: Path, recording: Recording) -> Path:
 
 
 def plot_pid(path: Path, result: SimulationResult) -> Path:
-    """Per axis, the balance PID's input (pendulum tilt theta) and output (ankle correction), and the P, I,
-    D terms where the status carries them (``status.terms``, (2, 3))."""
+    """Per axis, the balance PID's input (the capture point's tilt), the CoM's tilt theta, the output (the
+    ankle correction) and its P, I and D terms."""
     ticks = [(t, s) for t, s in zip(result.times, result.status) if s is not None]
     fig = Figure(figsize=(12, 5), layout="constrained")
     axes = fig.subplots(2, 1, sharex=True)
@@ -101,15 +101,14 @@ def plot_pid(path: Path, result: SimulationResult) -> Path:
         axes[0].set_title("no balance controller in this run")
         return _save(fig, path)
     t = np.array([time for time, _ in ticks])
-    theta = np.degrees([s.theta for _, s in ticks])
-    correction = np.degrees([s.correction for _, s in ticks])
-    terms = [getattr(s, "terms", None) for _, s in ticks]
+    theta, capture, correction, terms = (np.degrees([getattr(s, field) for _, s in ticks])
+                                         for field in ("theta", "capture", "correction", "terms"))
     for axis, (ax, name, out) in enumerate(zip(axes, ("pitch (x)", "roll (y)"), ("ankle pitch b", "ankle roll a"))):
-        ax.plot(t, theta[:, axis], label="theta (input)", color="tab:blue")
+        ax.plot(t, capture[:, axis], label="capture point tilt (input)", color="tab:blue")
+        ax.plot(t, theta[:, axis], label="CoM tilt theta", color="tab:blue", lw=0.8, ls="--")
         ax.plot(t, correction[:, axis], label=f"{out} (output)", color="tab:orange")
-        if all(x is not None for x in terms):
-            for j, term in enumerate("PID"):
-                ax.plot(t, np.degrees([x[axis][j] for x in terms]), lw=0.8, label=term)
+        for j, term in enumerate("PID"):
+            ax.plot(t, terms[:, axis, j], lw=0.8, label=term)
         ax.set(ylabel="deg", title=f"balance PID, {name}")
         ax.legend(fontsize=8, ncol=5)
         ax.grid(alpha=0.3)
