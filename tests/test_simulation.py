@@ -50,12 +50,17 @@ def test_without_balance_the_one_leg_stand_falls():
     assert simulate(motion, balance=False).summary()["fell"]
 
 
-def test_a_real_clip_is_imitated_without_falling(shared_mocap):
+def test_a_real_clip_is_imitated_without_falling_or_lifting_a_foot_the_person_keeps_down(shared_mocap):
+    """The Bandai bow: the person leans onto one foot but lifts neither. The weight shift that follows the
+    lean once compensated the stance leg's sag as if it carried the whole weight, and the robot rocked
+    onto that sole (the other 16 mm up, 1.2 s in all)."""
     from naomimic.sources import read_motion
 
     skeleton = read_motion(shared_mocap / "bandai_namco/dataset-1_bow_normal_001.bvh")
-    s = simulate(skeleton).summary()
+    result = simulate(skeleton)
+    s = result.summary()
     assert not s["fell"] and s["mean_direction_similarity"] > 0.95 and s["min_gcom_margin_m"] > 0.02
+    assert s["single_support_s_human"] == 0.0 and s["single_support_s_robot"] == 0.0
 
 
 def test_a_person_caught_leaning_on_one_leg_does_not_tip_the_robot_at_the_start(shared_mocap):

@@ -71,7 +71,7 @@ MAX_TILT = math.radians(35.0)
 # jacks), the faster default filter lets the posture change faster than the ankles can keep the CoM over
 # the feet, while this one keeps the robot up with a better direction similarity (bench/balance.py).
 BALANCED_SMOOTHING = OneEuro(min_cutoff=1.0, beta=0.0, d_cutoff=2.0)
-SHIFT_TIME = 1.2  # s to move the reference from the centre of both soles to one sole's centre
+SHIFT_TIME = 0.8  # s to move the reference from the centre of both soles to one sole's centre
 SHIFT_MARGIN = 0.012  # m inside the stance sole's polygon before the swing foot may lift
 STILL = math.radians(5.0)  # rad/s: pendulum rate below which the robot counts as still
 RATE_FILTER = 0.03  # s, time constant of the tilt-rate filter
@@ -162,6 +162,7 @@ class AnkleStrategy:
         self._rate = 0.0
         self._velocity = np.zeros(2)  # d theta / dt (rad/s), filtered
         self._capture = np.zeros(2)  # the capture point's tilt (rad): the PIDs' input
+        self._lifting = False  # whether the person stands on the stance foot (see _advance)
         self._gyro = np.zeros(3)  # the torso's angular rate (rad/s, torso axes), from the IMU
         self._posed = ((-1, np.eye(3)), (-1, np.eye(3)))  # (stance sole, torso orientation) of the last 2 poses
         self._joints = {s: [robot.index(s + j) for j in ("AnklePitch", "HipPitch", "AnkleRoll", "HipRoll")]
@@ -178,6 +179,7 @@ class AnkleStrategy:
     def _advance(self, human: Support, weight: Support, state: BodyState, inside: float) -> None:
         side = {Support.DOUBLE: -1, Support.LEFT: 0, Support.RIGHT: 1}
         wanted, leaning = side[human], side[weight]
+        self._lifting = wanted == self.stance  # the person has the other foot up (or is lifting it)
         if self.phase == Phase.DOUBLE and (wanted >= 0 or leaning >= 0):
             self.set_phase(Phase.SHIFT, wanted if wanted >= 0 else leaning)
         elif self.phase == Phase.SHIFT:
@@ -291,7 +293,14 @@ class AnkleStrategy:
             out[ankle_roll] += a
             out[hip_roll] -= a
         if self.compensate_sag:
-            out = self.compliance.compensate(out, self.stance)
+            # Once the person stands on one foot, the robot's stance leg is compensated as if it carried the
+            # whole weight even while both its feet are still down (SHIFT): that unloads the other foot sooner
+            # (its FSRs must read < UNLOADED before it lifts). The static split by where the CoM lies is the
+            # exact model there, but with it the kick fell and CMU 13_29 got 21 % of its single support
+            # instead of 51 %. A shift only because the person leans keeps the split: the lone-stance model
+            # rocked the robot onto one sole (16 mm) in the Bandai bow.
+            lone = self.phase in (Phase.SINGLE, Phase.LAND) or (self.phase == Phase.SHIFT and self._lifting)
+            out = self.compliance.compensate(out, self.stance if lone else -1)
         if self.feedback:  # the torso's damping: a rate term, added to the pose the servos hold, not part of it
             swing = self._gyro - self._posed_rate(dt)
             for side in sides:
