@@ -94,6 +94,19 @@ def targets_and_floor(frame):
     return mapping().frame(frame)
 
 
+def test_new_pid_gains_take_over_without_a_bump():
+    """The balancer switches gains with the support phase: the I term must carry over, not the integral."""
+    pid = PID(Gains(0.5, 2.0), limit=1.0)
+    for _ in range(100):
+        pid(0.0, -0.1, 0.01)
+    held = pid(0.0, -0.1, 0.0)
+    pid.retune(Gains(0.5, 8.0))
+    assert pid(0.0, -0.1, 0.0) == pytest.approx(held)  # dt 0: the output is what it was
+    pid.retune(Gains(0.5, 0.0))
+    pid.retune(Gains(0.5, 1.0))  # through Ki = 0 the I term is gone
+    assert pid(0.0, -0.1, 0.0) == pytest.approx(0.05)
+
+
 def test_planted_feet_share_the_floor_keep_their_lengths_and_the_knee_bend():
     frame = MOTION.positions[np.argmin(np.abs(MOTION.times - 6.0))]  # in the one-leg stand: right foot up
     targets, floor = targets_and_floor(frame)

@@ -174,7 +174,9 @@ class AnkleStrategy:
         single = phase in (Phase.SINGLE, Phase.LAND)
         pitch = self.gains.single_pitch if single else self.gains.double_pitch
         roll = self.gains.single_roll if single else self.gains.double_roll
-        self.pitch.gains, self.roll.gains, self.damping = pitch.pid, roll.pid, (pitch.damping, roll.damping)
+        self.pitch.retune(pitch.pid)
+        self.roll.retune(roll.pid)
+        self.damping = (pitch.damping, roll.damping)
 
     def _advance(self, human: Support, weight: Support, state: BodyState, inside: float) -> None:
         side = {Support.DOUBLE: -1, Support.LEFT: 0, Support.RIGHT: 1}

@@ -5,7 +5,8 @@
 The derivative acts on the measurement (no kick when the reference jumps) through a first-order
 filter of time constant ``tau`` (s). The output bounds may change every call (``bounds``); anti-windup
 by conditional integration: the integral does not grow while the output is saturated in the
-direction of the error.
+direction of the error. New gains (`retune`) take over bumplessly: the integral is rescaled so that
+the I term, Ki x integral, is what it was.
 """
 
 from __future__ import annotations
@@ -26,6 +27,12 @@ class PID:
     def __init__(self, gains: Gains, limit: float, tau: float = 0.02):
         self.gains, self.limit, self.tau = gains, limit, tau
         self.reset()
+
+    def retune(self, gains: Gains) -> None:
+        """Switch to ``gains`` keeping the I term (a gain-scheduled controller's bumpless transfer)."""
+        if gains.ki > 0.0:
+            self.integral *= self.gains.ki / gains.ki
+        self.gains = gains
 
     def reset(self, integral: float = 0.0) -> None:
         self.integral, self.derivative, self.last = integral, 0.0, None
