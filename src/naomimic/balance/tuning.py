@@ -47,24 +47,28 @@ def cost(response) -> float:
 
 
 def ultimate_gain(experiment, field: str, kp_max: float = 16.0, steps: int = 8) -> tuple[float, float]:
-    """(Ku, Tu s) of the P-only loop, by bisection on Kp in [0, ``kp_max``]."""
+    """(Ku, Tu s) of the P-only loop, by bisection on Kp in [0, ``kp_max``]; Tu is the period at Ku, the
+    median time between every other crossing of theta's final value (a full period, whatever the level)."""
     def sustained(kp: float) -> tuple[bool, float]:
         r = experiment.run(replace(experiment.gains, **{field: AxisGains(Gains(kp))}))
         if r.fell:
             return True, 0.0
         swings = _swings(r.theta, r.final)
-        crossings = np.flatnonzero(np.diff(np.sign(r.theta - r.final)) != 0)
-        period = 2.0 * float(np.median(np.diff(r.times[crossings]))) if len(crossings) > 2 else 0.0
+        crossings = r.times[np.flatnonzero(np.diff(np.sign(r.theta - r.final)) != 0)]
+        period = float(np.median(crossings[2:] - crossings[:-2])) if len(crossings) > 2 else 0.0
         return len(swings) >= 4 and swings[3] >= 0.9 * swings[1], period
 
-    lo, hi, period = 0.0, kp_max, 0.0
-    if not sustained(hi)[0]:
+    lo, hi = 0.0, kp_max
+    unstable, period = sustained(hi)
+    if not unstable:
         return math.inf, 0.0
     for _ in range(steps):
         mid = 0.5 * (lo + hi)
         unstable, p = sustained(mid)
-        lo, hi = (lo, mid) if unstable else (mid, hi)
-        period = p or period
+        if unstable:
+            hi, period = mid, p or period
+        else:
+            lo = mid
     return hi, period
 
 

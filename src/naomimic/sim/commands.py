@@ -80,12 +80,14 @@ def cmd_step_response(args: argparse.Namespace) -> int:
 def cmd_tune(args: argparse.Namespace) -> int:
     from ..balance.tuning import tune
 
+    def row(g) -> str:  # nao.toml's [kp, ki, kd, d]
+        return f"[{g.pid.kp:.4f}, {g.pid.ki:.4f}, {g.pid.kd:.4f}, {g.damping:.4f}]"
+
     for phase in args.phase or ("double", "double-roll", "single-pitch", "single-roll"):
         r = tune(phase, args.robot, args.evaluations)
-        g = r["gains"]
-        print(f"# {phase}: Ku {r['ku']:.3f}, Tu {r['tu']:.3f} s, Ziegler-Nichols {r['zn']} (cost {r['zn_cost']:.3f})"
+        print(f"# {phase}: Ku {r['ku']:.3f}, Tu {r['tu']:.3f} s, Ziegler-Nichols {row(r['zn'])} (cost {r['zn_cost']:.3f})"
               f" -> cost {r['cost']:.3f}")
-        print(f"{r['field']} = [{g.pid.kp:.4f}, {g.pid.ki:.4f}, {g.pid.kd:.4f}, {g.damping:.4f}]", flush=True)
+        print(f"{r['field']} = {row(r['gains'])}", flush=True)
     return 0
 
 
@@ -123,7 +125,7 @@ def register(sub, parents: dict) -> None:
     r.set_defaults(run=cmd_step_response)
 
     t = sub.add_parser("tune", parents=[parents["robot"]],
-                       help="tune the balance PIDs (Ziegler-Nichols, then optimisation)")
+                       help="tune the balance gains, PID and torso damping (Ziegler-Nichols, then optimisation)")
     t.add_argument("--phase", action="append", choices=("double", "double-roll", "single-pitch", "single-roll"))
     t.add_argument("--evaluations", type=int, default=40, help="simulations per axis for Nelder-Mead")
     t.set_defaults(run=cmd_tune)
