@@ -181,7 +181,6 @@ class AnkleStrategy:
     def _advance(self, human: Support, weight: Support, state: BodyState, inside: float) -> None:
         side = {Support.DOUBLE: -1, Support.LEFT: 0, Support.RIGHT: 1}
         wanted, leaning = side[human], side[weight]
-        self._lifting = wanted == self.stance  # the person has the other foot up (or is lifting it)
         if self.phase == Phase.DOUBLE and (wanted >= 0 or leaning >= 0):
             self.set_phase(Phase.SHIFT, wanted if wanted >= 0 else leaning)
         elif self.phase == Phase.SHIFT:
@@ -197,6 +196,7 @@ class AnkleStrategy:
                 self.set_phase(Phase.SINGLE, self.stance)
             elif state.loaded[1 - self.stance]:
                 self.set_phase(Phase.DOUBLE, -1)
+        self._lifting = wanted == self.stance  # the person has the other foot up (or is lifting it)
 
     @property
     def anchor(self) -> int:
