@@ -13,6 +13,7 @@ physics alone as its baseline (MuJoCo stepping the standing robot, no controller
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import platform
 import statistics
@@ -34,12 +35,14 @@ TARGET = {"double": 0.5, "single-pitch": 0.3, "single-roll": 0.5}
 
 
 def step_table(tilt: float) -> list[str]:
-    rows = ["| phase | tilt (deg) | settling closed (s) | overshoot closed | settling open (s) | overshoot open "
-            "| seed settling (s) | target (s) |", "|---|---|---|---|---|---|---|---|"]
+    rows = ["| phase | tilt (deg) | settling closed (s) | overshoot closed | steady state closed (deg) "
+            "| settling open (s) | overshoot open | steady state open (deg) | seed settling (s) | target (s) |",
+            "|---|---|---|---|---|---|---|---|---|---|"]
     for phase in SEED:
         experiment = StepExperiment(phase)
         closed, opened = (experiment.run(tilt_deg=tilt, closed_loop=c) for c in (True, False))
-        fmt = lambda r: ("fell" if r.fell else f"{r.settling_time:.2f}", "-" if r.fell else f"{100 * r.overshoot:.0f} %")
+        fmt = lambda r: (("fell", "-", "-") if r.fell else
+                         (f"{r.settling_time:.2f}", f"{100 * r.overshoot:.0f} %", f"{math.degrees(r.final):.2f}"))
         rows.append(f"| {phase} | {tilt:g} | {' | '.join(fmt(closed))} | {' | '.join(fmt(opened))} | {SEED[phase]} "
                     f"| <= {TARGET[phase]} |")
     return rows
@@ -71,7 +74,8 @@ def fall_table(mocap: Path) -> list[str]:
         margin = s["min_gcom_margin_m"]
         rows.append(f"| {name} | {skeleton.duration:.1f} | {fell(s)} | {1000 * margin:.0f} | {human:.2f} / {robot:.2f} "
                     f"| {ratio} | {s['mean_direction_similarity']:.3f} | {s['realtime_factor']} | {fell(o)} |")
-    rows.append(f"\nFalls with balance: {falls}.")
+    rows.append(f"\nFalls with balance: {falls}. Robot / person single support on the clips with more than 0.5 s"
+                f" of it: {', '.join(f'{r:.0%}' for r in sorted(ratios))}.")
     return rows
 
 
