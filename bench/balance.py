@@ -8,6 +8,8 @@ Table 2: every clip of ../shared/mocap (all formats naomimic reads) and the buil
 simulator, balance on and off: falls, the GCoM margin, time in single support (person vs robot),
 direction similarity and the realtime factor (simulated s per wall-clock s, one core), with the
 physics alone as its baseline (MuJoCo stepping the standing robot, no controller).
+Table 3: the same clips as motions they are not, balance on: mirrored (left <-> right) and played
+1.25 x faster, a stand-in for the other real clips acceptance runs.
 """
 
 from __future__ import annotations
@@ -21,9 +23,12 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from naomimic.errors import InputError  # noqa: E402
+from naomimic.human.skeleton import INDEX, JOINTS, Skeleton  # noqa: E402
 from naomimic.sim.loop import simulate  # noqa: E402
 from naomimic.sim.simulation import Simulation  # noqa: E402
 from naomimic.sim.step_response import StepExperiment  # noqa: E402
@@ -79,6 +84,30 @@ def fall_table(mocap: Path) -> list[str]:
     return rows
 
 
+def mirrored(skeleton: Skeleton) -> Skeleton:
+    """The motion mirrored in the world's x-z plane, left and right joints swapped."""
+    swap = [INDEX[name.replace("left", "@").replace("right", "left").replace("@", "right")] for name in JOINTS]
+    return Skeleton(skeleton.times, skeleton.positions[:, swap] * np.array([1.0, -1.0, 1.0]), skeleton.source)
+
+
+def stress_table(mocap: Path, speed: float = 1.25) -> list[str]:
+    rows = ["| clip | mirrored: fell | mirrored: single support person / robot (s) "
+            f"| {speed:g} x faster: fell | {speed:g} x faster: single support person / robot (s) |",
+            "|---|---|---|---|---|"]
+    falls = 0
+    for name, skeleton in clips(mocap):
+        fast = Skeleton(skeleton.times / speed, skeleton.positions, skeleton.source)
+        cells = []
+        for variant in (mirrored(skeleton), fast):
+            s = simulate(variant).summary()
+            falls += s["fell"]
+            cells += [f"at {s['fall_time_s']} s" if s["fell"] else "no",
+                      f"{s['single_support_s_human']:.2f} / {s['single_support_s_robot']:.2f}"]
+        rows.append(f"| {name} | {' | '.join(cells)} |")
+    rows.append(f"\nFalls: {falls} of {2 * (len(rows) - 2)}.")
+    return rows
+
+
 def physics_line(chunks: int = 20, steps: int = 200) -> str:
     """The realtime factor of MuJoCo alone on the standing robot: median over ``chunks`` of ``steps``."""
     import mujoco
@@ -111,6 +140,8 @@ def main() -> None:
     print("\n".join(fall_table(args.mocap)))
     print()
     print(physics_line())
+    print()
+    print("\n".join(stress_table(args.mocap)))
 
 
 if __name__ == "__main__":

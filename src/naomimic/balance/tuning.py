@@ -47,8 +47,9 @@ def cost(response) -> float:
 
 
 def ultimate_gain(experiment, field: str, kp_max: float = 16.0, steps: int = 8) -> tuple[float, float]:
-    """(Ku, Tu s) of the P-only loop, by bisection on Kp in [0, ``kp_max``]; Tu is the period at Ku, the
-    median time between every other crossing of theta's final value (a full period, whatever the level)."""
+    """(Ku, Tu s) of the P-only loop, by bisection on Kp in [0, ``kp_max``]. Tu is the period at the
+    smallest unstable gain that did not fall (Ku itself, unless it fell): the median time between every
+    other crossing of theta's final value (a full period, whatever the level); 0 if none was measured."""
     def sustained(kp: float) -> tuple[bool, float]:
         r = experiment.run(replace(experiment.gains, **{field: AxisGains(Gains(kp))}))
         if r.fell:
