@@ -299,7 +299,7 @@ class AnkleStrategy:
             # whole weight even while both its feet are still down (SHIFT): that unloads the other foot sooner
             # (its FSRs must read < UNLOADED before it lifts). The static split by where the CoM lies is the
             # exact model there, but with it the kick fell and CMU 13_29 got 21 % of its single support
-            # instead of 51 %. A shift only because the person leans keeps the split: the lone-stance model
+            # instead of ~50 %. A shift only because the person leans keeps the split: the lone-stance model
             # rocked the robot onto one sole (16 mm) in the Bandai bow.
             lone = self.phase in (Phase.SINGLE, Phase.LAND) or (self.phase == Phase.SHIFT and self._lifting)
             out = self.compliance.compensate(out, self.stance if lone else -1)
