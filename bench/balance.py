@@ -28,7 +28,7 @@ import numpy as np
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from naomimic.errors import InputError  # noqa: E402
-from naomimic.human.skeleton import INDEX, JOINTS, Skeleton  # noqa: E402
+from naomimic.human.skeleton import INDEX, JOINTS, Skeleton, other_side  # noqa: E402
 from naomimic.sim.loop import simulate  # noqa: E402
 from naomimic.sim.simulation import Simulation  # noqa: E402
 from naomimic.sim.step_response import StepExperiment  # noqa: E402
@@ -86,7 +86,7 @@ def fall_table(mocap: Path) -> list[str]:
 
 def mirrored(skeleton: Skeleton) -> Skeleton:
     """The motion mirrored in the world's x-z plane, left and right joints swapped."""
-    swap = [INDEX[name.replace("left", "@").replace("right", "left").replace("@", "right")] for name in JOINTS]
+    swap = [INDEX[other_side(name)] for name in JOINTS]
     return Skeleton(skeleton.times, skeleton.positions[:, swap] * np.array([1.0, -1.0, 1.0]), skeleton.source)
 
 

@@ -92,7 +92,7 @@ def test_a_deep_diagonal_bend_is_imitated_within_the_lean_the_robot_can_hold(sha
 def test_a_fast_kick_is_imitated_standing_without_turning_the_pelvis_over_planted_feet(shared_mocap):
     """The Bandai kick: the person kicks before the robot has shifted its weight, so the kicking leg stays
     planted. Its knee was re-solved about the torso's y axis, which asked for 36 deg of HipYawPitch (one
-    motor turns both legs) and tipped the robot over at 11.6 s."""
+    motor turns both legs) and tipped the robot over."""
     from naomimic.sources import read_motion
 
     result = simulate(read_motion(shared_mocap / "bandai_namco/dataset-1_kick_normal_001.bvh"))

@@ -22,6 +22,12 @@ JOINTS = (
 INDEX = {name: i for i, name in enumerate(JOINTS)}
 
 
+def other_side(joint: str) -> str:
+    """The joint's name on the body's other side ("left_knee" <-> "right_knee"; "torso" is itself)."""
+    side, _, part = joint.partition("_")
+    return {"left": f"right_{part}", "right": f"left_{part}"}.get(side, joint)
+
+
 @dataclass(frozen=True)
 class Skeleton:
     """N frames of the 15 `JOINTS`: ``times`` (N,) s, increasing; ``positions`` (N, 15, 3) m, z up."""

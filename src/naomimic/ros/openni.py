@@ -25,7 +25,7 @@ from __future__ import annotations
 import re
 from collections.abc import Iterable, Mapping
 
-from naomimic.human.skeleton import JOINTS
+from naomimic.human.skeleton import JOINTS, other_side
 
 PARENT = "openni_depth_frame"
 STALE = 0.5  # s: a user whose newest complete set of frames is older is no longer tracked
@@ -33,12 +33,7 @@ STALE = 0.5  # s: a user whose newest complete set of frames is older is no long
 User = str  # an openni user id as its frame suffix ("2" in ``head_2``); "": the default user's frames
 
 
-def _mirrored(joint: str) -> str:
-    side, _, part = joint.partition("_")
-    return {"left": f"right_{part}", "right": f"left_{part}"}.get(side, joint)
-
-
-FRAMES = tuple(_mirrored(joint) for joint in JOINTS)  # the openni frame of each of `JOINTS`
+FRAMES = tuple(other_side(joint) for joint in JOINTS)  # the openni frame of each of `JOINTS`
 _NAME = re.compile(rf"/?(?P<frame>{'|'.join(FRAMES)})(?:_(?P<user>\d+))?")
 
 
