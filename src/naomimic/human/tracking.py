@@ -13,8 +13,8 @@ joint (its last accepted position and time), `fill_lost` for a whole clip; both 
 from __future__ import annotations
 
 import functools
-import math
 
+import numba
 import numpy as np
 
 from .cleanup import last_seen, lost_for
@@ -22,7 +22,7 @@ from .skeleton import INDEX, JOINTS, Skeleton
 
 HOLD = 1.0  # s a lost joint holds its last position
 EASE = 2.0  # s it then takes to reach the standing pose
-HIPS, FEET = [INDEX["left_hip"], INDEX["right_hip"]], [INDEX["left_foot"], INDEX["right_foot"]]
+HIPS, FEET = (INDEX["left_hip"], INDEX["right_hip"]), (INDEX["left_foot"], INDEX["right_foot"])
 
 
 @functools.cache
@@ -32,29 +32,10 @@ def _stand() -> np.ndarray:
     return builtin_motion(1.0, segments=("stand",)).positions[0]
 
 
-def _leg(p: np.ndarray) -> float:
-    """Mean hip-to-ankle length of a skeleton frame (m)."""
-    return float(np.mean(np.linalg.norm(p[HIPS] - p[FEET], axis=1)))
-
-
-def _heading(p: np.ndarray) -> float:
-    """Direction (rad, about z) of the right-to-left hip vector of a skeleton frame."""
-    left, right = p[HIPS]
-    return math.atan2(left[1] - right[1], left[0] - right[0])
-
-
 def standing(joints: np.ndarray) -> np.ndarray:
     """The built-in standing person (15, 3) at the place, heading and size of ``joints`` (their hips and
     feet; the built-in pose as it is where those are missing)."""
-    stand = _stand()
-    if not np.all(np.isfinite(joints[HIPS + FEET])):
-        return stand
-    turn = _heading(joints) - _heading(stand)
-    c, s = math.cos(turn), math.sin(turn)
-    rotation = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    body = (stand - stand[HIPS].mean(axis=0)) * (_leg(joints) / _leg(stand)) @ rotation.T
-    centre = joints[HIPS].mean(axis=0)
-    return body + np.array([centre[0], centre[1], joints[FEET, 2].min() - body[FEET, 2].min()])
+    return _standing(np.asarray(joints, dtype=float), _stand())
 
 
 def hold_lost(last: np.ndarray, lost: np.ndarray, hold: float = HOLD, ease: float = EASE) -> np.ndarray:
@@ -62,10 +43,57 @@ def hold_lost(last: np.ndarray, lost: np.ndarray, hold: float = HOLD, ease: floa
     seconds ``lost`` (15,) since it was there (0: it is)."""
     if not (lost > hold).any():
         return last
-    s = np.clip((lost - hold) / ease, 0.0, 1.0)
-    w = (s * s * (3.0 - 2.0 * s))[:, None]
-    rest = standing(last)
-    return np.where(np.isnan(last), rest, last + w * (rest - last))
+    return _held(np.asarray(last, dtype=float), np.asarray(lost, dtype=float), _stand(), hold, ease)
+
+
+@numba.njit(cache=True)
+def _held(last, lost, stand, hold, ease):
+    """`hold_lost` compiled: each joint eased from ``last`` towards the standing pose by the smoothstep
+    of its time lost beyond ``hold``; a joint never seen (NaN) is at the standing pose."""
+    rest = _standing(last, stand)
+    out = np.empty_like(last)
+    for j in range(len(last)):
+        s = min(max((lost[j] - hold) / ease, 0.0), 1.0)
+        w = s * s * (3.0 - 2.0 * s)
+        for k in range(3):
+            out[j, k] = rest[j, k] if np.isnan(last[j, k]) else last[j, k] + w * (rest[j, k] - last[j, k])
+    return out
+
+
+@numba.njit(cache=True)
+def _standing(joints, stand):
+    """`standing` compiled, ``stand`` the built-in standing frame: that frame turned about z by the
+    change of heading of the right-to-left hip vector, scaled by the ratio of the mean hip-to-ankle
+    lengths, its hips' midpoint put on the person's and its lower foot on the person's lower foot."""
+    for j in HIPS + FEET:
+        if not np.isfinite(joints[j]).all():
+            return stand.copy()
+    turn = _heading(joints) - _heading(stand)
+    c, s = np.cos(turn), np.sin(turn)
+    scale = _leg(joints) / _leg(stand)
+    hips, centre = 0.5 * (stand[HIPS[0]] + stand[HIPS[1]]), 0.5 * (joints[HIPS[0]] + joints[HIPS[1]])
+    body = np.empty_like(stand)
+    for j in range(len(stand)):
+        x, y, z = (stand[j] - hips) * scale
+        body[j, 0], body[j, 1], body[j, 2] = c * x - s * y, s * x + c * y, z
+    lift = min(joints[FEET[0], 2], joints[FEET[1], 2]) - min(body[FEET[0], 2], body[FEET[1], 2])
+    body[:, 0] += centre[0]
+    body[:, 1] += centre[1]
+    body[:, 2] += lift
+    return body
+
+
+@numba.njit(cache=True)
+def _leg(p):
+    """Mean hip-to-ankle length of a skeleton frame (m)."""
+    return 0.5 * (np.linalg.norm(p[HIPS[0]] - p[FEET[0]]) + np.linalg.norm(p[HIPS[1]] - p[FEET[1]]))
+
+
+@numba.njit(cache=True)
+def _heading(p):
+    """Direction (rad, about z) of the right-to-left hip vector of a skeleton frame."""
+    d = p[HIPS[0]] - p[HIPS[1]]
+    return np.arctan2(d[1], d[0])
 
 
 def fill_lost(skeleton: Skeleton, hold: float = HOLD, ease: float = EASE) -> Skeleton:
