@@ -3,7 +3,9 @@
     cd /work/main && .venv/bin/python bench/balance.py [--mocap ../shared/mocap]
 
 Table 1: the step-response experiment (`naomimic step-response`) per phase, closed and open loop,
-against the seed's settling times (2.4 s double, 0.75 s single pitch, 2.7 s single roll).
+against the seed's settling times (2.4 s double, 0.75 s single pitch, 2.7 s single roll); then the
+pushes the tuning also weighs (`StepExperiment.push`): a 0.1 s push on the torso, each way along the axis,
+that moves the capture point 80 % of the way to the support polygon's edge, closed and open loop.
 Table 2: every clip of ../shared/mocap (all formats naomimic reads) and the built-in motion in the
 simulator, balance on and off: falls, the GCoM margin, time in single support (person vs robot),
 direction similarity and the realtime factor (simulated s per wall-clock s, one core), with the
@@ -39,18 +41,27 @@ SEED = {"double": 2.4, "single-pitch": 0.75, "single-roll": 2.7}
 TARGET = {"double": 0.5, "single-pitch": 0.3, "single-roll": 0.5}
 
 
-def step_table(tilt: float) -> list[str]:
-    rows = ["| phase | tilt (deg) | settling closed (s) | overshoot closed | steady state closed (deg) "
-            "| settling open (s) | overshoot open | steady state open (deg) | seed settling (s) | target (s) |",
-            "|---|---|---|---|---|---|---|---|---|---|"]
+def step_tables(tilt: float) -> list[str]:
+    steps = ["| phase | tilt (deg) | settling closed (s) | overshoot closed | steady state closed (deg) "
+             "| settling open (s) | overshoot open | steady state open (deg) | seed settling (s) | target (s) |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    pushes = ["| phase | push | impulse (N s) | closed: peak (deg) | closed: recovery (s) | open: peak (deg) "
+              "| open: recovery (s) |", "|---|---|---|---|---|---|---|"]
     for phase in SEED:
         experiment = StepExperiment(phase)
         closed, opened = (experiment.run(tilt_deg=tilt, closed_loop=c) for c in (True, False))
         fmt = lambda r: (("fell", "-", "-") if r.fell else
                          (f"{r.settling_time:.2f}", f"{100 * r.overshoot:.0f} %", f"{math.degrees(r.final):.2f}"))
-        rows.append(f"| {phase} | {tilt:g} | {' | '.join(fmt(closed))} | {' | '.join(fmt(opened))} | {SEED[phase]} "
-                    f"| <= {TARGET[phase]} |")
-    return rows
+        steps.append(f"| {phase} | {tilt:g} | {' | '.join(fmt(closed))} | {' | '.join(fmt(opened))} | {SEED[phase]} "
+                     f"| <= {TARGET[phase]} |")
+        axis = "xy"[experiment.axis]
+        for side in (0, 1):
+            cells = []
+            for closed_loop in (True, False):
+                r = experiment.push(side=side, closed_loop=closed_loop)
+                cells += ["fell", "-"] if r.fell else [f"{math.degrees(r.peak):.1f}", f"{r.recovery_time:.2f}"]
+            pushes.append(f"| {phase} | {'-+'[side]}{axis} | {abs(experiment.impulses[side]):.2f} | {' | '.join(cells)} |")
+    return steps + [""] + pushes
 
 
 def clips(mocap: Path):
@@ -135,7 +146,7 @@ def main() -> None:
     p.add_argument("--tilt", type=float, default=4.0)
     args = p.parse_args()
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}\n")
-    print("\n".join(step_table(args.tilt)))
+    print("\n".join(step_tables(args.tilt)))
     print()
     print("\n".join(fall_table(args.mocap)))
     print()

@@ -102,12 +102,38 @@ def test_a_fast_kick_is_imitated_standing_without_turning_the_pelvis_over_plante
     assert np.degrees(np.abs(hyp)).max() < 3.0
 
 
-def test_closed_loop_feedback_settles_a_tilt_faster_than_the_servos_alone():
-    experiment = StepExperiment("double")
-    closed, opened = experiment.run(closed_loop=True), experiment.run(closed_loop=False)
+@pytest.fixture(scope="module")
+def standing():
+    return StepExperiment("double")
+
+
+def test_closed_loop_feedback_settles_a_tilt_faster_than_the_servos_alone(standing):
+    closed, opened = standing.run(closed_loop=True), standing.run(closed_loop=False)
     assert not closed.fell and not opened.fell
     assert closed.settling_time < opened.settling_time
     assert abs(closed.final) < abs(opened.final) + 0.002  # no worse steady state
+
+
+def test_each_experiment_starts_from_the_same_settled_state(standing):
+    """What ran before does not change a response: the whole simulated state is restored, the command
+    clock with it (a stale clock once made the first tick of each later run as long as the runs before),
+    and other gains settle on their own (they once inherited the stored gains' integrals)."""
+    first = standing.run()
+    standing.push(side=1)
+    assert np.array_equal(standing.run().theta, first.theta)
+    soft = replace(standing.gains, double_pitch=replace(standing.gains.double_pitch, damping=0.0))
+    assert not np.array_equal(standing.run(soft).theta, first.theta)
+    assert np.array_equal(standing.run().theta, first.theta)
+
+
+def test_the_feedback_takes_a_push_better_than_the_servos_alone(standing):
+    """A push on the torso that moves the capture point 80 % of the way to the feet's front or back edge:
+    with the feedback the robot sways less and is back sooner, if the servos alone keep it up at all."""
+    assert standing.impulses[0] < 0 < standing.impulses[1]
+    for side in (0, 1):
+        closed, opened = standing.push(side=side), standing.push(side=side, closed_loop=False)
+        assert not closed.fell and np.degrees(closed.peak) < 10.0
+        assert opened.fell or (closed.peak < 0.9 * opened.peak and closed.recovery_time < opened.recovery_time)
 
 
 def test_the_torso_damping_settles_a_one_leg_sway_faster():

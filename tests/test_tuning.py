@@ -10,7 +10,7 @@ from scipy.linalg import expm
 from naomimic.balance.ankle import AxisGains, BalanceGains
 from naomimic.balance.pid import Gains
 from naomimic.balance.tuning import cost, ultimate_gain, ziegler_nichols
-from naomimic.sim.step_response import StepResponse
+from naomimic.sim.step_response import PushResponse, StepResponse
 
 DT = 0.01  # s, the balancer's tick
 
@@ -53,3 +53,7 @@ def test_the_cost_penalises_overshoot_beyond_the_target_and_falls():
     mild, wild = response(0.05), response(0.3)
     assert cost(wild) - cost(mild) > 10 * (wild.overshoot - 0.1)  # the steep part beyond 10 %
     assert cost(response(0.05, fell=True)) >= cost(mild) + 100
+    swing = 0.1 * np.exp(-5 * t)  # a push's excursion, decaying
+    held, toppled = PushResponse("double", 1.0, t, swing, False), PushResponse("double", 1.0, t, swing, True)
+    assert cost(mild, [held]) == pytest.approx(cost(mild) + 10 * 0.1, rel=0.01)
+    assert cost(mild, [held, toppled]) >= cost(mild, [held]) + 100

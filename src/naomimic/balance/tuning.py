@@ -7,12 +7,22 @@
 2. Refinement by optimisation of
        cost = settling time (s) + 2 x overshoot + 10 x (overshoot beyond 10 %) + 5 x |steady-state error|
               (rad) + 100 if it fell
-   on the same experiment: a coarse grid over (Kp, Ki, d) with Kd = 0 (the feedback acts on the capture
-   point, which already carries the pendulum's rate), then Nelder-Mead on (log Kp, log Ki, Kd, d) from
-   the better of the grid's best and the Ziegler-Nichols gains. The Ziegler-Nichols gains come out too
-   aggressive for this plant (a position servo in the loop, with its own overshoot), hence the grid.
+              + for each of the two pushes (`StepExperiment.push`, towards - and +):
+                10 x peak excursion (rad) + 100 if it fell
+   on the same experiment: the released tilt alone rewards gains that settle well, and is nearly as
+   content with a soft feedback as with a stiff one (the one-leg roll cost came out flat from Kp 0.2
+   to 0.8); the pushes' peaks tell them apart, and a feedback that lets a push tip the robot loses.
+   (With the pushes' recovery times in the cost too, the pushes outweighed the tilt: the one-leg step
+   responses settled in 1.2-1.3 s instead of ~0.7 s.) A coarse grid over (Kp, Ki, d) with Kd = 0 (the
+   feedback acts on the capture point, which already carries the pendulum's rate), then Nelder-Mead on
+   (log Kp, log Ki, Kd, d) from the better of the grid's best and the Ziegler-Nichols gains. The
+   Ziegler-Nichols gains come out too aggressive for this plant (a position servo in the loop, with its
+   own overshoot), hence the grid.
 Each axis is tuned on its own experiment (`sim.step_response`): double support pitch and roll,
-single support pitch and roll. `naomimic tune` runs it and prints the table to store in nao.toml.
+single support pitch and roll. Every candidate's responses start from the robot settled with that
+candidate's gains (the integrals its own), so the cost the tuner minimises is the one a later run of
+the experiment measures, whatever gains were stored when it ran. `naomimic tune` runs it and prints
+the table to store in nao.toml.
 """
 
 from __future__ import annotations
@@ -23,6 +33,7 @@ from dataclasses import replace
 import numpy as np
 from scipy.optimize import minimize
 
+from ..sim.step_response import StepExperiment, Unsettled
 from .ankle import AxisGains
 from .pid import Gains
 
@@ -41,9 +52,20 @@ def _swings(theta: np.ndarray, final: float) -> np.ndarray:
 OVERSHOOT = 0.10  # the target's overshoot, beyond which the cost rises steeply
 
 
-def cost(response) -> float:
-    return (response.settling_time + 2.0 * response.overshoot + 10.0 * max(0.0, response.overshoot - OVERSHOOT)
+def cost(response, pushes=()) -> float:
+    """The cost (module doc) of a `StepResponse` and the `PushResponse`s of the same gains."""
+    step = (response.settling_time + 2.0 * response.overshoot + 10.0 * max(0.0, response.overshoot - OVERSHOOT)
             + 5.0 * abs(response.final) + (100.0 if response.fell else 0.0))
+    return step + sum(10.0 * p.peak + (100.0 if p.fell else 0.0) for p in pushes)
+
+
+def evaluate(experiment, gains) -> float:
+    """The cost of ``gains`` (`BalanceGains`) on ``experiment``: its step response and both pushes (as
+    if all three fell for gains that cannot even hold the posture)."""
+    try:
+        return cost(experiment.run(gains), [experiment.push(gains, side) for side in (0, 1)])
+    except Unsettled:
+        return 300.0
 
 
 def ultimate_gain(experiment, field: str, kp_max: float = 16.0, steps: int = 8) -> tuple[float, float]:
@@ -51,7 +73,10 @@ def ultimate_gain(experiment, field: str, kp_max: float = 16.0, steps: int = 8) 
     smallest unstable gain that did not fall (Ku itself, unless it fell): the median time between every
     other crossing of theta's final value (a full period, whatever the level); 0 if none was measured."""
     def sustained(kp: float) -> tuple[bool, float]:
-        r = experiment.run(replace(experiment.gains, **{field: AxisGains(Gains(kp))}))
+        try:
+            r = experiment.run(replace(experiment.gains, **{field: AxisGains(Gains(kp))}))
+        except Unsettled:  # it could not even hold the posture
+            return True, 0.0
         if r.fell:
             return True, 0.0
         swings = _swings(r.theta, r.final)
@@ -86,7 +111,7 @@ def refine(experiment, field: str, start: AxisGains, evaluations: int = 40) -> t
     """Grid, then Nelder-Mead on (log Kp, log Ki, Kd >= 0, d >= 0) from the best start; the best gains
     and their cost."""
     def run(g: AxisGains) -> float:
-        return cost(experiment.run(replace(experiment.gains, **{field: g})))
+        return evaluate(experiment, replace(experiment.gains, **{field: g}))
 
     def unpack(x: np.ndarray) -> AxisGains:
         return AxisGains(Gains(math.exp(x[0]), math.exp(x[1]), abs(x[2])), abs(x[3]))
@@ -103,12 +128,10 @@ def refine(experiment, field: str, start: AxisGains, evaluations: int = 40) -> t
 
 def tune(phase: str, version: str = "v6", evaluations: int = 40) -> dict:
     """Both steps for one experiment ``phase``; a record of what was measured and chosen."""
-    from ..sim.step_response import StepExperiment
-
     experiment = StepExperiment(phase, version)
     field = FIELDS[phase]
     ku, tu = ultimate_gain(experiment, field)
     start = ziegler_nichols(ku, tu) if math.isfinite(ku) and tu > 0 else getattr(experiment.gains, field)
     gains, value = refine(experiment, field, start, evaluations)
     return {"phase": phase, "field": field, "ku": ku, "tu": tu, "zn": start, "gains": gains, "cost": value,
-            "zn_cost": cost(experiment.run(replace(experiment.gains, **{field: start})))}
+            "zn_cost": evaluate(experiment, replace(experiment.gains, **{field: start}))}

@@ -25,6 +25,7 @@ from ..robot.limits import clip_to_limits
 from . import mjcf
 
 FALL_TILT = math.radians(45.0)
+STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 FSR_NAMES = tuple(f"{side}Fsr{corner}" for side in "LR" for corner in ("FL", "FR", "RL", "RR"))
 
 
@@ -126,6 +127,21 @@ class Simulation:
             mujoco.mj_step(self.model, self.data)
         if not np.all(np.isfinite(self.data.qpos)):
             raise FloatingPointError(f"the simulation diverged at t = {self.data.time:.3f} s")
+        return self.measure()
+
+    def save(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """The whole simulated state (MuJoCo's integration state: time, positions, velocities, controls,
+        applied forces...; the command and its clock), for `load`."""
+        state = np.empty(mujoco.mj_stateSize(self.model, STATE))
+        mujoco.mj_getState(self.model, self.data, state, STATE)
+        return state, self.command.copy(), self._until
+
+    def load(self, saved: tuple[np.ndarray, np.ndarray, float]) -> Measurement:
+        """Back to a state from `save`."""
+        state, command, self._until = saved
+        self.command = command.copy()
+        mujoco.mj_setState(self.model, self.data, state, STATE)
+        mujoco.mj_forward(self.model, self.data)
         return self.measure()
 
     def measure(self) -> Measurement:

@@ -9,6 +9,13 @@ final value theta_f and its initial deviation d0 = theta(0) - theta_f:
     settling time: the last time |theta - theta_f| > 2 % |d0|;
     overshoot: the largest excursion past theta_f against the initial deviation, / |d0|;
     steady-state error: theta_f (the reference is 0).
+The push (`StepExperiment.push`): from the same settled state, with the feedback running, a horizontal
+force on the torso for `PUSH_TIME` along the tested axis, of the impulse J = M omega s r that moves the
+LIPM's capture point (x + v / omega, omega = sqrt(g / h)) by the share s = `PUSH_SHARE` of the way r
+from the reference to the support polygon's edge in that direction (M the robot's mass, h its CoM's
+height): a push the robot can take without a step only if the feedback is stiff enough. Reported:
+the peak excursion of theta from its final value and the recovery time, the last time it lies more
+than `RECOVERY_BAND` of that peak away.
 """
 
 from __future__ import annotations
@@ -17,8 +24,8 @@ import copy
 import math
 from dataclasses import dataclass
 
-import mujoco
 import numpy as np
+from scipy.spatial import ConvexHull
 
 from ..balance.ankle import AnkleStrategy, BalanceGains, Phase
 from ..pipeline import Retargeter
@@ -30,10 +37,32 @@ from .simulation import Simulation
 PHASES = {"double": (Phase.DOUBLE, 0), "double-roll": (Phase.DOUBLE, 1), "single-pitch": (Phase.SINGLE, 0),
           "single-roll": (Phase.SINGLE, 1)}
 BAND = 0.02
+PUSH_SHARE = 0.8
+PUSH_TIME = 0.1  # s
+RECOVERY_BAND = 0.1
+GRAVITY = 9.81  # m/s^2
+
+
+def _last_outside(times: np.ndarray, deviation: np.ndarray, band: float) -> float:
+    """s from which ``deviation`` stays within ``band`` (the end if it never does, 0 if it always does)."""
+    outside = np.flatnonzero(np.abs(deviation) > band)
+    if not len(outside):
+        return 0.0
+    return float(times[outside[-1] + 1]) if outside[-1] + 1 < len(times) else float(times[-1])
+
+
+class _Recorded:
+    """A response's theta (rad) recorded each tick: its final value, the mean of its last 0.5 s."""
+
+    theta: np.ndarray
+
+    @property
+    def final(self) -> float:
+        return float(np.mean(self.theta[-int(0.5 * CONTROL_RATE):]))
 
 
 @dataclass(frozen=True)
-class StepResponse:
+class StepResponse(_Recorded):
     """theta (rad) of the tested axis at ``times`` (s) from the release, and its figures of merit."""
 
     phase: str
@@ -44,16 +73,9 @@ class StepResponse:
     fell: bool
 
     @property
-    def final(self) -> float:
-        return float(np.mean(self.theta[-int(0.5 * CONTROL_RATE):]))
-
-    @property
     def settling_time(self) -> float:
         """s until theta stays within 2 % of the initial deviation around its final value."""
-        d0 = abs(self.theta[0] - self.final)
-        outside = np.flatnonzero(np.abs(self.theta - self.final) > BAND * d0)
-        return float(self.times[outside[-1] + 1]) if len(outside) and outside[-1] + 1 < len(self.times) else (
-            float(self.times[-1]) if len(outside) else 0.0)
+        return _last_outside(self.times, self.theta - self.final, BAND * abs(self.theta[0] - self.final))
 
     @property
     def overshoot(self) -> float:
@@ -69,6 +91,40 @@ class StepResponse:
                 "fell": self.fell}
 
 
+@dataclass(frozen=True)
+class PushResponse(_Recorded):
+    """theta (rad) of the tested axis at ``times`` (s) from the start of a push of ``impulse`` (N s,
+    signed: > 0 towards +x for pitch, +y for roll, heading frame)."""
+
+    phase: str
+    impulse: float
+    times: np.ndarray
+    theta: np.ndarray
+    fell: bool
+
+    @property
+    def peak(self) -> float:
+        """rad, the largest excursion of theta from its final value."""
+        return float(np.abs(self.theta - self.final).max())
+
+    @property
+    def recovery_time(self) -> float:
+        """s until theta stays within `RECOVERY_BAND` of the peak around its final value."""
+        return _last_outside(self.times, self.theta - self.final, RECOVERY_BAND * self.peak)
+
+    def summary(self) -> dict:
+        return {"phase": self.phase, "impulse_Ns": round(self.impulse, 3), "peak_deg": round(math.degrees(self.peak), 2),
+                "recovery_time_s": round(self.recovery_time, 3), "fell": self.fell}
+
+
+def _reach(polygon: np.ndarray, point: np.ndarray, direction: np.ndarray) -> float:
+    """m from ``point`` along the unit ``direction`` to the edge of the convex ``polygon`` (k, 2)."""
+    edges = ConvexHull(polygon).equations  # rows (n, c): n . x + c <= 0 inside
+    normals, offsets = edges[:, :2], edges[:, 2]
+    towards = normals @ direction
+    return float(np.min(-(normals @ point + offsets)[towards > 0] / towards[towards > 0]))
+
+
 def _stance_pose(phase: str) -> np.ndarray:
     """A held human posture: standing (double) or the built-in one-leg stand on the left foot."""
     single = phase.startswith("single")
@@ -81,43 +137,65 @@ def _stance_pose(phase: str) -> np.ndarray:
     return motion.positions[pick]
 
 
+class Unsettled(RuntimeError):
+    """The robot, with the gains given, fell or did not reach the experiment's phase while settling."""
+
+
 class StepExperiment:
-    """The robot settled in ``phase``, snapshotted once, so that many responses start from one state."""
+    """The robot settled in ``phase`` with given gains, snapshotted, so that many responses start from
+    one state: each set of gains settles on its own (its PIDs' integrals are its own), from the same
+    start, and the last one's snapshot is kept for the responses that follow."""
 
     def __init__(self, phase: str = "double", version: str = DEFAULT_VERSION, settle: float = 4.0):
-        self.phase = phase
+        self.phase, self.version, self.settle = phase, version, settle
         self.wanted, self.axis = PHASES[phase]
         self.frame = _stance_pose(phase)
         self.sim = Simulation(version)
-        self.retargeter = Retargeter(version, balancer=AnkleStrategy(self.sim.robot))
-        self.gains = self.retargeter.balancer.gains  # the robot's tuned gains, which `run` may override
-        self.m = start(self.sim, self.retargeter, self.frame)
+        self.gains = BalanceGains.of(self.sim.robot)  # the robot's tuned gains: `run`'s and `push`'s default
+        self._settled = self._settle(self.gains)
+        status, torso = self._settled[1][0].balancer.status, self.m.torso
+        heading = math.atan2(torso[1, 0], torso[0, 0])
+        c, s = math.cos(heading), math.sin(heading)
+        self.direction = np.array([c, s]) if self.axis == 0 else np.array([-s, c])  # world, the tested axis
+        omega = math.sqrt(GRAVITY / self.sim.data.subtree_com[self.sim.model.body("torso").id][2])
+        self.impulses = tuple(sign * self.sim.robot.total_mass * omega * PUSH_SHARE
+                              * _reach(status.polygon, status.reference, sign * self.direction) for sign in (-1, 1))
+
+    def _settle(self, gains: BalanceGains) -> tuple:
+        """(gains, snapshot): the robot started in the posture and held there with ``gains`` for
+        ``settle`` s, and as long as it takes (up to 6 s more) to reach the phase."""
+        retargeter = Retargeter(self.version, balancer=AnkleStrategy(self.sim.robot, gains))
+        balancer = retargeter.balancer
+        self.m = start(self.sim, retargeter, self.frame)
         self.t = 0.0
-        balancer = self.retargeter.balancer
-        while self.t < settle or (balancer.phase != self.wanted and self.t < settle + 6.0):
-            self._tick(self.sim, self.retargeter)
-        if balancer.phase != self.wanted:
-            raise RuntimeError(f"the robot did not reach {self.wanted.name} support in the simulator")
-        self._snapshot = (copy.deepcopy(self.retargeter), self.sim.data.qpos.copy(), self.sim.data.qvel.copy(),
-                          self.sim.data.act.copy(), self.sim.data.ctrl.copy(), self.sim.data.time, self.m, self.t)
+        while self.t < self.settle or (balancer.phase != self.wanted and self.t < self.settle + 6.0):
+            self._tick(self.sim, retargeter)
+            if self.sim.fallen():
+                break
+        if balancer.phase != self.wanted or self.sim.fallen():
+            raise Unsettled(f"the robot did not settle in {self.wanted.name} support in the simulator")
+        return gains, (copy.deepcopy(retargeter), self.sim.save(), self.m, self.t)
 
     def _tick(self, sim: Simulation, retargeter: Retargeter) -> None:
         dt = 1.0 / CONTROL_RATE
         self.t += dt
         self.m = sim.step(retargeter(self.t, self.frame, self.m), dt)
 
+    def _restore(self, gains: BalanceGains | None) -> Retargeter:
+        """The simulator back in the state settled with ``gains`` (default: the robot's); a copy of its
+        retargeter. Raises `Unsettled` for gains that cannot hold the posture."""
+        gains = gains or self.gains
+        if self._settled[0] != gains:
+            self._settled = self._settle(gains)
+        retargeter, saved, self.m, self.t = self._settled[1]
+        self.sim.load(saved)
+        return copy.deepcopy(retargeter)
+
     def run(self, gains: BalanceGains | None = None, tilt_deg: float = 4.0, closed_loop: bool = True,
             hold: float = 1.0, duration: float = 4.0) -> StepResponse:
-        """One response from the settled state, with ``gains`` (default: the balancer's own)."""
-        retargeter, qpos, qvel, act, ctrl, time, self.m, self.t = self._snapshot
-        retargeter = copy.deepcopy(retargeter)
+        """One response from the state settled with ``gains`` (default: the robot's)."""
+        retargeter = self._restore(gains)
         sim, balancer = self.sim, retargeter.balancer
-        sim.data.qpos[:], sim.data.qvel[:], sim.data.act[:], sim.data.ctrl[:] = qpos, qvel, act, ctrl
-        sim.data.time = time
-        mujoco.mj_forward(sim.model, sim.data)
-        if gains is not None:
-            balancer.gains = gains
-            balancer.set_phase(balancer.phase, balancer.stance)  # picks the phase's gains
         offset = np.zeros(2)
         offset[self.axis] = math.radians(tilt_deg)
         balancer.feedback, balancer.disturbance = False, offset
@@ -134,6 +212,27 @@ class StepExperiment:
                 fell = True
                 break
         return StepResponse(self.phase, closed_loop, math.radians(tilt_deg), np.array(times), np.array(theta), fell)
+
+    def push(self, gains: BalanceGains | None = None, side: int = 1, closed_loop: bool = True,
+             duration: float = 3.0) -> PushResponse:
+        """The push along the tested axis, towards + (``side`` 1) or - (0), from the state settled with
+        ``gains`` (default: the robot's)."""
+        retargeter = self._restore(gains)
+        sim, balancer = self.sim, retargeter.balancer
+        balancer.feedback = closed_loop
+        impulse = self.impulses[side]
+        force = sim.data.xfrc_applied[sim.model.body("torso").id]
+        times, theta, fell = [], [], False
+        for k in range(int(duration * CONTROL_RATE)):
+            force[:2] = impulse / PUSH_TIME * self.direction if k < round(PUSH_TIME * CONTROL_RATE) else 0.0
+            self._tick(sim, retargeter)
+            times.append(k / CONTROL_RATE)
+            theta.append(balancer.status.theta[self.axis])
+            if sim.fallen():
+                fell = True
+                break
+        force[:] = 0.0
+        return PushResponse(self.phase, impulse, np.array(times), np.array(theta), fell)
 
 
 def step_response(phase: str = "double", tilt_deg: float = 4.0, *, closed_loop: bool = True,
