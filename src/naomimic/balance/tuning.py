@@ -102,9 +102,19 @@ def ziegler_nichols(ku: float, tu: float) -> AxisGains:
     return AxisGains(Gains(0.6 * ku, 1.2 * ku / tu, 0.075 * ku * tu))
 
 
+# Decimals of the stored gains. The settling time can jump with the 4th: on v6's one-leg roll the gains as
+# printed settled in 2.15 s where the optimiser's unrounded ones had scored ~0.9 s (a slow tail crossed
+# the 2 % band by 0.004 deg).
+DECIMALS = 4
 GRID_KP = (0.1, 0.2, 0.4, 0.8, 1.6)
 GRID_KI = (0.0, 0.5, 1.0, 2.0)
 GRID_DAMPING = (0.0, 0.1, 0.2)  # s
+
+
+def rounded(kp: float, ki: float, kd: float, d: float) -> AxisGains:
+    """The gains as nao.toml stores them (`DECIMALS`): the tuner scores the gains it will print."""
+    kp, ki, kd, d = (round(v, DECIMALS) for v in (kp, ki, kd, d))
+    return AxisGains(Gains(kp, ki, kd), d)
 
 
 def refine(experiment, field: str, start: AxisGains, evaluations: int = 40) -> tuple[AxisGains, float]:
@@ -114,9 +124,10 @@ def refine(experiment, field: str, start: AxisGains, evaluations: int = 40) -> t
         return evaluate(experiment, replace(experiment.gains, **{field: g}))
 
     def unpack(x: np.ndarray) -> AxisGains:
-        return AxisGains(Gains(math.exp(x[0]), math.exp(x[1]), abs(x[2])), abs(x[3]))
+        return rounded(math.exp(x[0]), math.exp(x[1]), abs(x[2]), abs(x[3]))
 
     grid = [AxisGains(Gains(kp, ki), d) for kp in GRID_KP for ki in GRID_KI for d in GRID_DAMPING]
+    start = rounded(start.pid.kp, start.pid.ki, start.pid.kd, start.damping)
     tried = {g: run(g) for g in [start] + grid}
     best = min(tried, key=tried.get)
     x0 = np.array([math.log(max(best.pid.kp, 1e-3)), math.log(max(best.pid.ki, 1e-3)), best.pid.kd, best.damping])

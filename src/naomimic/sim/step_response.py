@@ -13,7 +13,8 @@ The push (`StepExperiment.push`): from the same settled state, with the feedback
 force on the torso for `PUSH_TIME` along the tested axis, of the impulse J = M omega s r that moves the
 LIPM's capture point (x + v / omega, omega = sqrt(g / h)) by the share s = `PUSH_SHARE` of the way r
 from the reference to the support polygon's edge in that direction (M the robot's mass, h its CoM's
-height): a push the robot can take without a step only if the feedback is stiff enough. Reported:
+height; r and h of the robot's starting stance, so every set of gains gets the same push): a push the
+robot can take without a step only if the feedback is stiff enough. Reported:
 the peak excursion of theta from its final value and the recovery time, the last time it lies more
 than `RECOVERY_BAND` of that peak away.
 """
@@ -113,8 +114,9 @@ class PushResponse(_Recorded):
         return _last_outside(self.times, self.theta - self.final, RECOVERY_BAND * self.peak)
 
     def summary(self) -> dict:
-        return {"phase": self.phase, "impulse_Ns": round(self.impulse, 3), "peak_deg": round(math.degrees(self.peak), 2),
-                "recovery_time_s": round(self.recovery_time, 3), "fell": self.fell}
+        return {"phase": self.phase, "impulse_Ns": round(self.impulse, 3),
+                "peak_deg": round(math.degrees(self.peak), 2), "recovery_time_s": round(self.recovery_time, 3),
+                "fell": self.fell}
 
 
 def _reach(polygon: np.ndarray, point: np.ndarray, direction: np.ndarray) -> float:
@@ -152,14 +154,26 @@ class StepExperiment:
         self.frame = _stance_pose(phase)
         self.sim = Simulation(version)
         self.gains = BalanceGains.of(self.sim.robot)  # the robot's tuned gains: `run`'s and `push`'s default
+        self._size_pushes()
         self._settled = self._settle(self.gains)
-        status, torso = self._settled[1][0].balancer.status, self.m.torso
-        heading = math.atan2(torso[1, 0], torso[0, 0])
-        c, s = math.cos(heading), math.sin(heading)
-        self.direction = np.array([c, s]) if self.axis == 0 else np.array([-s, c])  # world, the tested axis
-        omega = math.sqrt(GRAVITY / self.sim.data.subtree_com[self.sim.model.body("torso").id][2])
+
+    def _size_pushes(self) -> None:
+        """``direction`` (world, the tested axis) and ``impulses`` (N s, towards - then +), from the robot
+        as it starts, so that they are the same for every set of gains: the reach from the phase's
+        reference (the stance sole's centre on one leg, the left one) to the edge of its support polygon,
+        and the CoM's height above the soles."""
+        balancer = AnkleStrategy(self.sim.robot)
+        m = start(self.sim, Retargeter(self.version, balancer=balancer), self.frame)
+        state = balancer.estimate(m.q, m.torso, m.fsr)
+        if self.wanted == Phase.SINGLE:
+            polygon, reference = state.corners[0], state.centres[0]
+        else:
+            polygon, reference = state.corners.reshape(-1, 2), state.centres.mean(axis=0)
+        c, s = math.cos(state.heading), math.sin(state.heading)
+        self.direction = np.array([c, s]) if self.axis == 0 else np.array([-s, c])
+        omega = math.sqrt(GRAVITY / (state.com[2] - state.soles[:, 2].min()))
         self.impulses = tuple(sign * self.sim.robot.total_mass * omega * PUSH_SHARE
-                              * _reach(status.polygon, status.reference, sign * self.direction) for sign in (-1, 1))
+                              * _reach(polygon, reference, sign * self.direction) for sign in (-1, 1))
 
     def _settle(self, gains: BalanceGains) -> tuple:
         """(gains, snapshot): the robot started in the posture and held there with ``gains`` for
