@@ -168,3 +168,21 @@ def test_simulate_command_writes_the_summary(tmp_path):
                 "single_support_s_robot", "min_gcom_margin_m", "mean_direction_similarity", "joint_limit_violations"):
         assert key in summary
     assert summary["fell"] is False and summary["frames"] > 3000
+
+
+def test_step_response_command_reports_both_loops_and_the_pushes(tmp_path):
+    out, plot = tmp_path / "r.json", tmp_path / "r.png"
+    run = subprocess.run([sys.executable, "-m", "naomimic.cli", "step-response", "--phase", "single-roll", "--push",
+                          "--json", out, "--plot", plot], capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr
+    closed, opened, *pushes = json.loads(out.read_text())
+    assert (closed["loop"], opened["loop"]) == ("closed", "open")
+    assert closed["settling_time_s"] < opened["settling_time_s"]
+    assert [p["impulse_Ns"] < 0 for p in pushes] == [True, False] and not any(p["fell"] for p in pushes)
+    assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_step_response_command_refuses_a_tilt_out_of_range():
+    run = subprocess.run([sys.executable, "-m", "naomimic.cli", "step-response", "--tilt-deg", "20"],
+                         capture_output=True, text=True, timeout=600)
+    assert run.returncode == 2 and len(run.stderr.strip().splitlines()) == 1 and "--tilt-deg" in run.stderr

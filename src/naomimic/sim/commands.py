@@ -40,22 +40,32 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _plot(path: Path, responses) -> None:
+def _plot(path: Path, responses, pushes=()) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 3.5), layout="constrained")
+    fig, axes = plt.subplots(1 + bool(pushes), 1, figsize=(7, 3.5 * (1 + bool(pushes))), layout="constrained",
+                             squeeze=False)
+    ax = axes[0, 0]
     for r in responses:
         s = r.summary()
         ax.plot(r.times, [math.degrees(x) for x in r.theta],
                 label=f"{s['loop']} loop: settling {s['settling_time_s']} s, overshoot {100 * s['overshoot']:.0f} %")
-    ax.axhline(0.0, color="k", lw=0.5)
-    ax.set(xlabel="time after release (s)", ylabel="CoM tilt from the reference (deg)",
-           title=f"step response, {responses[0].phase} support")
-    ax.legend()
-    ax.grid(alpha=0.3)
+    ax.set(xlabel="time after release (s)", title=f"step response, {responses[0].phase} support")
+    if pushes:
+        ax = axes[1, 0]
+        for p in pushes:
+            ax.plot(p.times, [math.degrees(x) for x in p.theta],
+                    label=f"push {p.impulse:+.2f} N s: peak {math.degrees(p.peak):.1f} deg, "
+                          f"recovery {p.recovery_time:.2f} s" + (", fell" if p.fell else ""))
+        ax.set(xlabel="time after the push began (s)", title="pushes (feedback on)")
+    for ax in axes[:, 0]:
+        ax.axhline(0.0, color="k", lw=0.5)
+        ax.set(ylabel="CoM tilt from the reference (deg)")
+        ax.legend()
+        ax.grid(alpha=0.3)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -68,20 +78,21 @@ def cmd_step_response(args: argparse.Namespace) -> int:
         raise InputError("--tilt-deg", f"must be in (0, 15] degrees, got {args.tilt_deg}")
     experiment = StepExperiment(args.phase, args.robot)
     responses = [experiment.run(tilt_deg=args.tilt_deg, closed_loop=closed) for closed in (True, False)]
-    summary = [r.summary() for r in responses]
+    pushes = [experiment.push(side=side) for side in (0, 1)] if args.push else []
+    summary = [r.summary() for r in responses + pushes]
     print(json.dumps(summary, indent=2))
     _write_json(args.json, summary)
     if args.plot is not None:
-        _plot(args.plot, responses)
+        _plot(args.plot, responses, pushes)
         print(f"plot: {args.plot}", file=sys.stderr)
     return 0
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
-    from ..balance.tuning import tune
+    from ..balance.tuning import DECIMALS, tune
 
     def row(g) -> str:  # nao.toml's [kp, ki, kd, d]
-        return f"[{g.pid.kp:.4f}, {g.pid.ki:.4f}, {g.pid.kd:.4f}, {g.damping:.4f}]"
+        return "[" + ", ".join(f"{v:.{DECIMALS}f}" for v in (g.pid.kp, g.pid.ki, g.pid.kd, g.damping)) + "]"
 
     for phase in args.phase or ("double", "double-roll", "single-pitch", "single-roll"):
         r = tune(phase, args.robot, args.evaluations)
@@ -120,8 +131,11 @@ def register(sub, parents: dict) -> None:
                        help="the seed's balance experiment: tilt the CoM, release, measure")
     r.add_argument("--phase", choices=STEP_PHASES, default="double")
     r.add_argument("--tilt-deg", type=float, default=4.0, help="initial tilt (deg, default 4)")
+    r.add_argument("--push", action="store_true",
+                   help="also push the torso each way (the tuning's push: the capture point 80 %% of the way to the"
+                        " support polygon's edge), feedback on")
     r.add_argument("--json", type=Path, help="write the results to OUT.json")
-    r.add_argument("--plot", type=Path, help="plot both responses to OUT.png")
+    r.add_argument("--plot", type=Path, help="plot the responses to OUT.png")
     r.set_defaults(run=cmd_step_response)
 
     t = sub.add_parser("tune", parents=[parents["robot"]],
