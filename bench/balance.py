@@ -8,8 +8,9 @@ pushes the tuning also weighs (`StepExperiment.push`): a 0.1 s push on the torso
 that moves the capture point 80 % of the way to the support polygon's edge, closed and open loop.
 Table 2: every clip of ../shared/mocap (all formats naomimic reads) and the built-in motion in the
 simulator, balance on and off: falls, the GCoM margin, time in single support (person vs robot),
-direction similarity and the realtime factor (simulated s per wall-clock s, one core), with the
-physics alone as its baseline (MuJoCo stepping the standing robot, no controller).
+direction similarity and the realtime factor (simulated s per wall-clock s, one core; the median of
+three timings of the same, deterministic run), with the physics alone as its baseline (MuJoCo
+stepping the standing robot, no controller).
 Table 3: the same clips as motions they are not, balance on: mirrored (left <-> right) and played
 1.25 x faster, a stand-in for the other real clips acceptance runs.
 """
@@ -60,7 +61,8 @@ def step_tables(tilt: float) -> list[str]:
             for closed_loop in (True, False):
                 r = experiment.push(side=side, closed_loop=closed_loop)
                 cells += ["fell", "-"] if r.fell else [f"{math.degrees(r.peak):.1f}", f"{r.recovery_time:.2f}"]
-            pushes.append(f"| {phase} | {'-+'[side]}{axis} | {abs(experiment.impulses[side]):.2f} | {' | '.join(cells)} |")
+            impulse = abs(experiment.impulses[side])
+            pushes.append(f"| {phase} | {'-+'[side]}{axis} | {impulse:.2f} | {' | '.join(cells)} |")
     return steps + [""] + pushes
 
 
@@ -73,14 +75,15 @@ def clips(mocap: Path):
             print(f"skipped: {e}", file=sys.stderr)
 
 
-def fall_table(mocap: Path) -> list[str]:
+def fall_table(mocap: Path, repeats: int = 3) -> list[str]:
     rows = ["| clip | s | balance: fell | min GCoM margin (mm) | single support person / robot (s) | robot/person "
-            "| direction similarity | realtime factor | no balance: fell |",
+            f"| direction similarity | realtime factor (median of {repeats}) | no balance: fell |",
             "|---|---|---|---|---|---|---|---|---|"]
     falls, ratios = 0, []
     for name, skeleton in clips(mocap):
-        on, off = simulate(skeleton), simulate(skeleton, balance=False)
-        s, o = on.summary(), off.summary()
+        runs = [simulate(skeleton).summary() for _ in range(repeats)]  # the same run, timed again
+        s, o = runs[0], simulate(skeleton, balance=False).summary()
+        s["realtime_factor"] = statistics.median(r["realtime_factor"] for r in runs)
         human, robot = s["single_support_s_human"], s["single_support_s_robot"]
         ratio = f"{robot / human:.0%}" if human > 0.5 else "-"
         if human > 0.5 and not s["fell"]:
