@@ -8,10 +8,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from naomimic.balance.ankle import Phase
+from naomimic.balance.ankle import AxisGains, Phase
+from naomimic.balance.pid import Gains
+from naomimic.balance.tuning import evaluate
 from naomimic.human.skeleton import Skeleton
 from naomimic.sim.loop import simulate
-from naomimic.sim.step_response import StepExperiment
+from naomimic.sim.step_response import StepExperiment, Unsettled
 from naomimic.sources.builtin import builtin_motion
 
 
@@ -124,6 +126,15 @@ def test_each_experiment_starts_from_the_same_settled_state(standing):
     soft = replace(standing.gains, double_pitch=replace(standing.gains.double_pitch, damping=0.0))
     assert not np.array_equal(standing.run(soft).theta, first.theta)
     assert np.array_equal(standing.run().theta, first.theta)
+
+
+def test_gains_that_cannot_hold_the_posture_are_scored_as_falls(standing):
+    """Positive feedback tips the robot while it settles: no response to measure, the tuner's worst cost."""
+    wild = replace(standing.gains, double_pitch=AxisGains(Gains(-3.0)))
+    with pytest.raises(Unsettled):
+        standing.run(wild)
+    assert evaluate(standing, wild) == 300.0
+    assert not standing.run().fell  # and the experiment goes on with other gains
 
 
 def test_the_feedback_takes_a_push_better_than_the_servos_alone(standing):
