@@ -19,10 +19,11 @@
    Ziegler-Nichols gains come out too aggressive for this plant (a position servo in the loop, with its
    own overshoot), hence the grid.
 Each axis is tuned on its own experiment (`sim.step_response`): double support pitch and roll,
-single support pitch and roll. Every candidate's responses start from the robot settled with that
-candidate's gains (the integrals its own), so the cost the tuner minimises is the one a later run of
-the experiment measures, whatever gains were stored when it ran. `naomimic tune` runs it and prints
-the table to store in nao.toml.
+single support pitch and roll, the other axes on their stored gains. Every candidate's responses start
+from the robot settled with that candidate's gains (the integrals its own), so the cost the tuner
+minimises is the one a later run of the experiment measures, whatever gains were stored for the tuned
+axis. (They still choose the start where no period is measured, so a re-tune can move the gains a
+little.) `naomimic tune` runs it and prints the table to store in nao.toml.
 """
 
 from __future__ import annotations
