@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import copy
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -217,36 +218,38 @@ class StepExperiment:
             self._tick(sim, retargeter)
         balancer.disturbance = np.zeros(2)
         balancer.feedback = closed_loop
-        times, theta, fell = [], [], False
-        for k in range(int(duration * CONTROL_RATE)):
-            self._tick(sim, retargeter)
-            times.append(k / CONTROL_RATE)
-            theta.append(balancer.status.theta[self.axis])
-            if sim.fallen():
-                fell = True
-                break
-        return StepResponse(self.phase, closed_loop, math.radians(tilt_deg), np.array(times), np.array(theta), fell)
+        return StepResponse(self.phase, closed_loop, math.radians(tilt_deg), *self._record(retargeter, duration))
 
     def push(self, gains: BalanceGains | None = None, side: int = 1, closed_loop: bool = True,
              duration: float = 3.0) -> PushResponse:
         """The push along the tested axis, towards + (``side`` 1) or - (0), from the state settled with
         ``gains`` (default: the robot's)."""
         retargeter = self._restore(gains)
-        sim, balancer = self.sim, retargeter.balancer
-        balancer.feedback = closed_loop
+        retargeter.balancer.feedback = closed_loop
         impulse = self.impulses[side]
-        force = sim.data.xfrc_applied[sim.model.body("torso").id]
-        times, theta, fell = [], [], False
-        for k in range(int(duration * CONTROL_RATE)):
+        force = self.sim.data.xfrc_applied[self.sim.model.body("torso").id]
+
+        def pushing(k: int) -> None:
             force[:2] = impulse / PUSH_TIME * self.direction if k < round(PUSH_TIME * CONTROL_RATE) else 0.0
-            self._tick(sim, retargeter)
-            times.append(k / CONTROL_RATE)
-            theta.append(balancer.status.theta[self.axis])
-            if sim.fallen():
-                fell = True
-                break
+
+        recorded = self._record(retargeter, duration, pushing)
         force[:] = 0.0
-        return PushResponse(self.phase, impulse, np.array(times), np.array(theta), fell)
+        return PushResponse(self.phase, impulse, *recorded)
+
+    def _record(self, retargeter: Retargeter, duration: float,
+                before: Callable[[int], None] | None = None) -> tuple[np.ndarray, np.ndarray, bool]:
+        """(times, theta of the tested axis, fell) over ``duration`` s of ticks, ``before(k)`` ahead of
+        tick k; stops at a fall."""
+        times, theta = [], []
+        for k in range(int(duration * CONTROL_RATE)):
+            if before is not None:
+                before(k)
+            self._tick(self.sim, retargeter)
+            times.append(k / CONTROL_RATE)
+            theta.append(retargeter.balancer.status.theta[self.axis])
+            if self.sim.fallen():
+                return np.array(times), np.array(theta), True
+        return np.array(times), np.array(theta), False
 
 
 def step_response(phase: str = "double", tilt_deg: float = 4.0, *, closed_loop: bool = True,
