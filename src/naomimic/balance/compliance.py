@@ -19,7 +19,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from ..robot.kinematics import Kinematics, link_frames, rotate, transform
+from ..robot.kinematics import Kinematics, link_frames
 
 GRAVITY = 9.81
 LEG = ("HipYawPitch", "HipRoll", "HipPitch", "KneePitch", "AnklePitch", "AnkleRoll")
@@ -74,46 +74,59 @@ def _leg_torques(q, chain, coms, masses, moved, masks, axes, feet, centres, half
     `Kinematics.chain`, ``coms`` (L, 3) link CoMs in the link frames, per leg and joint ``moved`` the
     child links, ``masks`` the links below, ``axes`` the axes in the child frames; the feet's links and
     sole centres, half the sole's size, the robot's ``weight`` (N) and the ``stance`` foot carrying it
-    (-1: both, split by the CoM)."""
+    (-1: both, split by the CoM). Scalar loops: no arrays are made per link or joint."""
     F = link_frames(q, *chain)[0]
-    world = np.ascontiguousarray(F[feet[max(stance, 0)], :3, :3].T)  # the stance sole's axes
+    W = F[feet[max(stance, 0)], :3, :3]  # world axes = the stance sole's: v_world = W^T v_torso
     L = len(masses)
-    r = np.empty((L, 3))  # link CoMs, world axes
+    r = np.zeros((L, 3))  # link CoMs, world axes
     com = np.zeros(3)
     for l in range(L):
-        r[l] = rotate(world, transform(F[l], coms[l]))
-        com += masses[l] * r[l]
+        for i in range(3):
+            p = F[l, i, 0] * coms[l, 0] + F[l, i, 1] * coms[l, 1] + F[l, i, 2] * coms[l, 2] + F[l, i, 3]
+            for j in range(3):
+                r[l, j] += W[i, j] * p
+        for j in range(3):
+            com[j] += masses[l] * r[l, j]
     com /= masses.sum()
-    c = np.empty((2, 3))  # sole centres
+    c = np.zeros((2, 3))  # sole centres
     for s in range(2):
-        c[s] = rotate(world, transform(F[feet[s]], centres[s]))
+        for i in range(3):
+            f = feet[s]
+            p = F[f, i, 0] * centres[s, 0] + F[f, i, 1] * centres[s, 1] + F[f, i, 2] * centres[s, 2] + F[f, i, 3]
+            for j in range(3):
+                c[s, j] += W[i, j] * p
     if stance >= 0:
         share = 1.0 if stance == 0 else 0.0
     else:  # where the CoM lies between the sole centres
-        d = c[0, :2] - c[1, :2]
-        share = min(max(((com[0] - c[1, 0]) * d[0] + (com[1] - c[1, 1]) * d[1]) / (d @ d), 0.0), 1.0)
+        dx, dy = c[0, 0] - c[1, 0], c[0, 1] - c[1, 1]
+        share = min(max(((com[0] - c[1, 0]) * dx + (com[1] - c[1, 1]) * dy) / (dx * dx + dy * dy), 0.0), 1.0)
     tau = np.empty(moved.shape)
     for s in range(2):
         part = share if s == 0 else 1.0 - share
         support = part * weight
         if part >= 1.0:  # the lone support: the CoP under the CoM, within the sole
-            cop = np.array([c[s, 0] + min(max(com[0] - c[s, 0], -half[0]), half[0]),
-                            c[s, 1] + min(max(com[1] - c[s, 1], -half[1]), half[1]), c[s, 2]])
+            cop_x = c[s, 0] + min(max(com[0] - c[s, 0], -half[0]), half[0])
+            cop_y = c[s, 1] + min(max(com[1] - c[s, 1], -half[1]), half[1])
         else:
-            cop = np.array([com[0], c[s, 1], c[s, 2]])
+            cop_x, cop_y = com[0], c[s, 1]
         for k in range(moved.shape[1]):
             j = moved[s, k]
-            p = rotate(world, F[j, :3, 3])
-            a = rotate(world, rotate(F[j, :3, :3], axes[s, k]))
-            mass, below = 0.0, np.zeros(3)
+            px = W[0, 0] * F[j, 0, 3] + W[1, 0] * F[j, 1, 3] + W[2, 0] * F[j, 2, 3]
+            py = W[0, 1] * F[j, 0, 3] + W[1, 1] * F[j, 1, 3] + W[2, 1] * F[j, 2, 3]
+            ax, ay = 0.0, 0.0  # the axis in world axes (only x, y matter)
+            for i in range(3):
+                a = F[j, i, 0] * axes[s, k, 0] + F[j, i, 1] * axes[s, k, 1] + F[j, i, 2] * axes[s, k, 2]
+                ax += W[i, 0] * a
+                ay += W[i, 1] * a
+            mass, bx, by = 0.0, 0.0, 0.0
             for l in range(L):
                 if masks[s, k, l]:
                     mass += masses[l]
-                    below += masses[l] * r[l]
-            below = below / mass - p
-            lever = cop - p
+                    bx += masses[l] * r[l, 0]
+                    by += masses[l] * r[l, 1]
+            bx, by = bx / mass - px, by / mass - py
             # moment about p of the weight below, (0, 0, -mass g), and of the ground's (0, 0, support)
-            mx = -below[1] * mass * GRAVITY + lever[1] * support
-            my = below[0] * mass * GRAVITY - lever[0] * support
-            tau[s, k] = -(a[0] * mx + a[1] * my)
+            mx = -by * mass * GRAVITY + (cop_y - py) * support
+            my = bx * mass * GRAVITY - (cop_x - px) * support
+            tau[s, k] = -(ax * mx + ay * my)
     return tau
