@@ -10,6 +10,7 @@ from naomimic.balance.contact import MIN_KNEE, place_feet, upright
 from naomimic.balance.pid import PID, Gains
 from naomimic.balance.state import Estimator
 from naomimic.balance.support import Hull, Support, SupportDetector, margin, support_polygon
+from naomimic.errors import Diverged
 from naomimic.human.mapping import mapping
 from naomimic.human.skeleton import INDEX
 from naomimic.robot.ik import TARGETS, solver
@@ -179,6 +180,21 @@ def test_the_fall_detector():
     import mujoco
     mujoco.mj_forward(sim.model, sim.data)
     assert sim.fallen()
+
+
+def test_a_diverging_simulation_stops_with_an_error_instead_of_restarting(standing, tmp_path, monkeypatch):
+    """MuJoCo answers a NaN or huge state by resetting the robot to its defaults and stepping on; the
+    simulation must stop there (the CLI prints one line, exit 1), and a state saved before still loads."""
+    monkeypatch.chdir(tmp_path)  # MuJoCo logs its warning to MUJOCO_LOG.TXT in the working directory
+    sim = Simulation()
+    sim.reset(standing)
+    good = sim.save()
+    sim.data.qvel[:] = 1e12  # what an unstable integration produces
+    with pytest.raises(Diverged, match="diverged before t = 0.010 s"):
+        sim.step(standing, 0.01)
+    sim.load(good)
+    m = sim.step(standing, 0.01)
+    np.testing.assert_allclose(m.q, standing, atol=0.05)
 
 
 def test_planted_legs_spread_under_a_leaning_torso_do_not_turn_the_pelvis():

@@ -1,6 +1,7 @@
 """The ``naomimic`` command: argument handling and wiring only.
 
-Bad input ends with exit status 2 and one line ``FILE: problem`` on stderr, never a traceback.
+Bad input ends with exit status 2 and one line ``FILE: problem`` on stderr, never a traceback; a diverged
+simulation with exit status 1 and one line.
 """
 
 from __future__ import annotations
@@ -13,9 +14,10 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from importlib import import_module
 from pathlib import Path
 
-from .errors import InputError
+from .errors import Diverged, InputError
 from .robot.description import DEFAULT_VERSION, VERSIONS
 
+EXIT_DIVERGED = 1
 EXIT_BAD_INPUT = 2
 
 
@@ -170,6 +172,9 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as e:
         print(f"naomimic: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except Diverged as e:  # raised before any output is written
+        print(f"naomimic {args.command}: {e}", file=sys.stderr)
+        return EXIT_DIVERGED
     except KeyboardInterrupt:
         print("naomimic: interrupted", file=sys.stderr)
         return 130

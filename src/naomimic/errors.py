@@ -1,4 +1,4 @@
-"""The one error type users see: bad input, reported as ``FILE: problem`` and exit status 2."""
+"""The errors users see: bad input (``FILE: problem``, exit status 2) and a diverged simulation (exit 1)."""
 
 from __future__ import annotations
 
@@ -14,3 +14,7 @@ class InputError(Exception):
 
     def __reduce__(self):  # picklable, so worker processes can report it
         return InputError, (self.source, self.problem)
+
+
+class Diverged(RuntimeError):
+    """The physics diverged (MuJoCo found NaN, infinite or huge state values): the run cannot go on."""

@@ -19,6 +19,7 @@ import mujoco
 import numba
 import numpy as np
 
+from ..errors import Diverged
 from ..robot.description import DEFAULT_VERSION, load_robot
 from ..robot.kinematics import kinematics
 from ..robot.limits import clip_to_limits
@@ -27,6 +28,10 @@ from . import mjcf
 FALL_TILT = math.radians(45.0)
 STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 FSR_NAMES = tuple(f"{side}Fsr{corner}" for side in "LR" for corner in ("FL", "FR", "RL", "RR"))
+# MuJoCo's checks for NaN, infinite or huge positions, velocities and accelerations: on one it warns, resets
+# the state to the model's defaults and goes on stepping, so a diverged run would go on from a fresh robot
+BAD_STATE = tuple(int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
+                                   mujoco.mjtWarning.mjWARN_BADQACC))
 
 
 @dataclass(frozen=True)
@@ -125,8 +130,10 @@ class Simulation:
         self._until += duration
         while self.data.time < self._until - 0.5 * self._timestep:
             mujoco.mj_step(self.model, self.data)
-        if not np.all(np.isfinite(self.data.qpos)):
-            raise FloatingPointError(f"the simulation diverged at t = {self.data.time:.3f} s")
+        warnings = self.data.warning
+        if any(warnings[w].number for w in BAD_STATE):
+            raise Diverged(f"the simulation diverged before t = {self._until:.3f} s (MuJoCo found NaN, infinite "
+                           "or huge joint positions, velocities or accelerations)")
         return self.measure()
 
     def save(self) -> tuple[np.ndarray, np.ndarray, float]:
@@ -141,6 +148,8 @@ class Simulation:
         state, command, self._until = saved
         self.command = command.copy()
         mujoco.mj_setState(self.model, self.data, state, STATE)
+        for w in BAD_STATE:  # a state that was saved is a good one
+            self.data.warning[w].number = 0
         mujoco.mj_forward(self.model, self.data)
         return self.measure()
 
