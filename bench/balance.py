@@ -11,8 +11,8 @@ simulator, balance on and off: falls, the GCoM margin, time in single support (p
 direction similarity and the realtime factor (simulated s per wall-clock s, one core; the median of
 three timings of the same, deterministic run), with the physics alone as its baseline (MuJoCo
 stepping the standing robot, no controller).
-Table 3: the same clips as motions they are not, balance on: mirrored (left <-> right) and played
-1.25 x faster, a stand-in for the other real clips acceptance runs.
+Table 3: the same clips as motions they are not, balance on: played 1.15 and 1.3 x faster, mirrored
+(left <-> right), and mirrored at both speeds, a stand-in for the other real clips acceptance runs.
 """
 
 from __future__ import annotations
@@ -104,21 +104,25 @@ def mirrored(skeleton: Skeleton) -> Skeleton:
     return Skeleton(skeleton.times, skeleton.positions[:, swap] * np.array([1.0, -1.0, 1.0]), skeleton.source)
 
 
-def stress_table(mocap: Path, speed: float = 1.25) -> list[str]:
-    rows = ["| clip | mirrored: fell | mirrored: single support person / robot (s) "
-            f"| {speed:g} x faster: fell | {speed:g} x faster: single support person / robot (s) |",
-            "|---|---|---|---|---|"]
+VARIANTS = ((False, 1.15), (False, 1.3), (True, 1.0), (True, 1.15), (True, 1.3))  # (mirrored, speed)
+
+
+def stress_table(mocap: Path) -> list[str]:
+    """Every clip as motions it is not (balance on): mirrored, faster, and both."""
+    label = lambda mirror, speed: ", ".join(["mirrored"] * mirror + [f"{speed:g} x faster"] * (speed != 1.0))
+    rows = ["| clip | " + " | ".join(label(*v) for v in VARIANTS) + " |", "|---" * (1 + len(VARIANTS)) + "|"]
     falls = 0
     for name, skeleton in clips(mocap):
-        fast = Skeleton(skeleton.times / speed, skeleton.positions, skeleton.source)
         cells = []
-        for variant in (mirrored(skeleton), fast):
-            s = simulate(variant).summary()
+        for mirror, speed in VARIANTS:
+            variant = mirrored(skeleton) if mirror else skeleton
+            s = simulate(Skeleton(variant.times / speed, variant.positions, variant.source)).summary()
             falls += s["fell"]
-            cells += [f"at {s['fall_time_s']} s" if s["fell"] else "no",
-                      f"{s['single_support_s_human']:.2f} / {s['single_support_s_robot']:.2f}"]
+            support = f"{s['single_support_s_robot']:.2f} / {s['single_support_s_human']:.2f} s"
+            cells.append(f"fell at {s['fall_time_s']} s" if s["fell"] else f"up, {support}")
         rows.append(f"| {name} | {' | '.join(cells)} |")
-    rows.append(f"\nFalls: {falls} of {2 * (len(rows) - 2)}.")
+    rows.append(f"\nFalls: {falls} of {len(VARIANTS) * (len(rows) - 2)}. Each cell: standing or fallen, then the "
+                "single support robot / person.")
     return rows
 
 
