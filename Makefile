@@ -7,6 +7,10 @@ VENV := .venv
 BIN := $(VENV)/bin
 ROS_VENV := .venv-ros
 
+# numba renews a kernel's disk cache when the kernel's own file changes, not when a kernel it calls from
+# another file does: before the tests and benchmarks, drop every cache older than the newest source file
+DROP_STALE_CACHES := find src -name '*.nb[ic]' ! -newer "$$(ls -t $$(find src -name '*.py') | head -1)" -delete
+
 .PHONY: demo test bench system-deps camera-env clean
 
 $(VENV)/.installed: pyproject.toml
@@ -38,9 +42,11 @@ demo: $(VENV)/.installed
 
 test: $(VENV)/.installed system-deps camera-env
 	@if [ -x /usr/bin/roscore ]; then $(MAKE) --no-print-directory $(ROS_VENV)/.installed; fi
+	@$(DROP_STALE_CACHES)
 	MUJOCO_GL=$${MUJOCO_GL:-egl} $(BIN)/python -m pytest -q -n 2
 
 bench: $(VENV)/.bench
+	@$(DROP_STALE_CACHES)
 	$(BIN)/python bench/run.py
 	$(BIN)/python bench/parse.py
 	$(BIN)/python bench/balance.py
