@@ -188,6 +188,32 @@ def test_tree_rules_tell_a_clavicle_named_shoulder_from_an_upper_arm(clavicle, u
     assert feet.shape == (2, 4, 3)  # the ankles and the toes
 
 
+def test_a_skeleton_without_hand_and_head_joints_ends_its_forearms_and_neck_in_end_sites():
+    """Blender's metarig names: no hand joint (forearm.L ends in an end site), and the head is "face"."""
+    tree = {
+        "pelvis": (None, (0, 0, 1.0)), "spine": ("pelvis", (0, 0, 0.1)), "spine.001": ("spine", (0, 0, 0.3)),
+        "neck": ("spine.001", (0, 0, 0.1)), "face": ("neck", (0, 0, 0.1)), "face End Site": ("face", (0, 0, 0.2)),
+    }
+    for side, sign in (("L", 1), ("R", -1)):
+        tree |= {
+            f"shoulder.{side}": ("spine.001", (sign * 0.02, 0, 0.05)),
+            f"upper_arm.{side}": (f"shoulder.{side}", (sign * 0.16, 0, 0)),
+            f"forearm.{side}": (f"upper_arm.{side}", (sign * 0.28, 0, 0)),
+            f"forearm.{side} End Site": (f"forearm.{side}", (sign * 0.25, 0, 0)),
+            f"thigh.{side}": ("pelvis", (sign * 0.1, 0, 0)), f"shin.{side}": (f"thigh.{side}", (0, 0, -0.45)),
+            f"foot.{side}": (f"shin.{side}", (0, 0, -0.42)),
+            f"foot.{side} End Site": (f"foot.{side}", (0.12, 0, -0.07)),
+        }
+    names, parents, positions = _tree_positions(tree)
+    body, _ = canonical(Path("test"), names, parents, positions)
+    at = lambda joint: positions[:, names.index(joint)]
+    assert np.allclose(body[:, INDEX["left_hand"]], at("forearm.L End Site"))
+    assert np.allclose(body[:, INDEX["left_elbow"]], at("forearm.L"))
+    assert np.allclose(body[:, INDEX["right_shoulder"]], at("upper_arm.R"))
+    assert np.allclose(body[:, INDEX["head"]], [0, 0, 1.7])  # midway along the face bone
+    assert np.allclose(body[:, INDEX["left_foot"]], at("foot.L"))
+
+
 def test_registry_lists_readers_with_extensions_and_descriptions():
     assert {"bvh", "amc"} <= set(FORMATS)
     for name, format in FORMATS.items():

@@ -8,6 +8,8 @@ Only the limb ends, the head and the neck are found by name; the tree gives the 
 
 - hand (= wrist) / foot (= ankle): the joint nearest the root on that side whose part contains
   hand or wrist / foot or ankle (3dsMax ``LeftWrist`` before its child ``lhand``; ASF ``lwrist``);
+  without one, the only child (often an end site) of the forearm / shin joint nearest the root (Blender's
+  metarig ends ``forearm.L`` in an end site);
 - elbow, shoulder / knee, hip: walking up from the hand / foot, the next joints that are not
   helpers and not at the same place as the joint they are found from (zero-length bones such as
   CMU's ``LeftCollar`` or ``LHipJoint`` are skipped). So the upper arm is the parent of the elbow,
@@ -16,6 +18,7 @@ Only the limb ends, the head and the neck are found by name; the tree gives the 
 - neck: the neck joint nearest the root (the base of the neck, as the Kinect reports it);
 - head: the head's centre, midway between the head joint nearest the root and its farthest
   descendant (the head-top end site); the head joint itself where that is missing or has length 0;
+  without a head joint, the neck's only child on no side (the metarig's ``face``);
 - torso: the point halfway along the spine, the polyline from the hip centre through the joints
   between the pelvis (the hips' nearest common ancestor) and the neck.
 
@@ -44,7 +47,9 @@ LIMB_WORDS = (
     "ankle", "toe", "heel",
 )
 HELPERS = {"end", "site", "nub", "roll", "twist"}
-LIMBS = {"hand": (("hand", "wrist"), ("elbow", "shoulder")), "foot": (("foot", "ankle"), ("knee", "hip"))}
+# per limb end: its names, the joints found above it, and the names of the segment it ends
+LIMBS = {"hand": (("hand", "wrist"), ("elbow", "shoulder"), ("forearm", "lowerarm", "radius")),
+         "foot": (("foot", "ankle"), ("knee", "hip"), ("shin", "lowerleg", "calf", "tibia"))}
 ZERO = 1e-3  # bones shorter than this fraction of the longest are taken as zero-length
 
 
@@ -106,11 +111,11 @@ def canonical(
             found[joint] = rule(*args)
         return found[joint]
 
-    choose("head", tree.topmost, ("head",), None)
-    choose("neck", tree.topmost, ("neck",), None)
+    neck = choose("neck", tree.topmost, ("neck",), None)
+    choose("head", tree.end, ("head",), (), None, neck)
     for side in ("left", "right"):
-        for end, (keywords, above) in LIMBS.items():
-            joint = choose(f"{side}_{end}", tree.topmost, keywords, side)
+        for end, (keywords, above, segment) in LIMBS.items():
+            joint = choose(f"{side}_{end}", tree.end, keywords, segment, side)
             for name in above:
                 joint = choose(f"{side}_{name}", tree.up, joint)
     choose("torso", lambda: None)  # only from the override; else computed on the spine below
@@ -158,6 +163,17 @@ class _Tree:
             if joint_side == side and not self.helper[j] and any(keyword in part for keyword in keywords)
         ]
         return min(matches, key=lambda j: (self.depth[j], j), default=None)
+
+    def end(self, keywords: Sequence[str], segment: Sequence[str], side: str | None,
+            parent: int | None = None) -> int | None:
+        """The `topmost` joint of ``keywords`` on ``side``; else the only child on ``side`` (an end site
+        included) of the ``parent`` joint, or of the `topmost` joint of ``segment``."""
+        found = self.topmost(keywords, side)
+        if found is None:
+            parent = self.topmost(segment, side) if parent is None and segment else parent
+            children = [] if parent is None else [k for k in self.children[parent] if self.labels[k][0] == side]
+            found = children[0] if len(children) == 1 else None
+        return found
 
     def up(self, joint: int | None) -> int | None:
         """The nearest ancestor of ``joint`` that is no helper and not at the joint's place."""
