@@ -118,11 +118,11 @@ def stress_table(mocap: Path) -> list[str]:
             variant = mirrored(skeleton) if mirror else skeleton
             s = simulate(Skeleton(variant.times / speed, variant.positions, variant.source)).summary()
             falls += s["fell"]
-            support = f"{s['single_support_s_robot']:.2f} / {s['single_support_s_human']:.2f} s"
+            support = f"{s['single_support_s_human']:.2f} / {s['single_support_s_robot']:.2f} s"
             cells.append(f"fell at {s['fall_time_s']} s" if s["fell"] else f"up, {support}")
         rows.append(f"| {name} | {' | '.join(cells)} |")
     rows.append(f"\nFalls: {falls} of {len(VARIANTS) * (len(rows) - 2)}. Each cell: standing or fallen, then the "
-                "single support robot / person.")
+                "single support person / robot.")
     return rows
 
 
