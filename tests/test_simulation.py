@@ -29,6 +29,7 @@ def test_the_robot_stands_on_one_leg_when_the_person_does(one_leg):
     assert not s["fell"] and s["joint_limit_violations"] == 0
     assert s["single_support_s_human"] > 3.0
     assert s["single_support_s_robot"] >= 0.8 * s["single_support_s_human"]
+    assert s["single_support_s_robot_before_release"] < 0.05 * s["single_support_s_robot"]  # a released foot
     # it was the right foot that went up, by centimetres, with the left one on the floor
     up = result.robot_single_support()
     assert np.all(result.sole_heights[up, 1] > result.sole_heights[up, 0])
@@ -176,7 +177,8 @@ def test_simulate_command_writes_the_summary(tmp_path):
     assert run.returncode == 0, run.stderr
     summary = json.loads(out.read_text())
     for key in ("fell", "fall_time_s", "frames", "duration_s", "realtime_factor", "single_support_s_human",
-                "single_support_s_robot", "min_gcom_margin_m", "mean_direction_similarity", "joint_limit_violations"):
+                "single_support_s_robot", "single_support_s_robot_before_release", "min_gcom_margin_m",
+                "mean_direction_similarity", "joint_limit_violations"):
         assert key in summary
     assert summary["fell"] is False and summary["frames"] > 3000
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..balance.ankle import BALANCED_SMOOTHING, AnkleStrategy, BalanceStatus
+from ..balance.ankle import BALANCED_SMOOTHING, AnkleStrategy, BalanceStatus, Phase
 from ..balance.contact import place_feet
 from ..balance.support import Support, detect_support
 from ..human.filters import OneEuro, filter_track
@@ -50,6 +50,13 @@ class SimulationResult:
         off = self.sole_heights > OFF_FLOOR
         return off[:, 0] ^ off[:, 1]
 
+    def before_release(self) -> np.ndarray:
+        """(N,) bool: single support while the balancer still had both feet planted (phases DOUBLE and
+        SHIFT: a leg that could not reach the floor, or the robot rocking onto one sole), not the swing
+        foot it released (SINGLE, LAND). All False without a balancer (the summary then says None)."""
+        held = np.array([s is not None and s.phase in (Phase.DOUBLE, Phase.SHIFT) for s in self.status], bool)
+        return self.robot_single_support() & held.reshape(-1)
+
     def summary(self) -> dict:
         dt = 1.0 / CONTROL_RATE
         margins = [s.margin for s in self.status if s is not None]
@@ -62,6 +69,8 @@ class SimulationResult:
             "realtime_factor": round(duration / self.wall_time, 1) if self.wall_time > 0 else None,
             "single_support_s_human": round(float(np.sum(self.human_support != Support.DOUBLE)) * dt, 3),
             "single_support_s_robot": round(float(self.robot_single_support().sum()) * dt, 3),
+            "single_support_s_robot_before_release": (round(float(self.before_release().sum()) * dt, 3)
+                                                      if margins else None),  # None: no balancer
             "min_gcom_margin_m": round(min(margins), 4) if margins else None,
             "mean_direction_similarity": round(float(np.nanmean(self.trajectory.direction_similarity())), 4),
             "joint_limit_violations": int(np.sum(~within_limits(self.command, load_robot(self.trajectory.version)))),
