@@ -132,6 +132,7 @@ class NaoqiRobot:
         self._lost = threading.Event()
         self._pending = None  # the last posted setAngles future
         self._subscribers = []  # keep them alive, or their signals die
+        self._links = []  # (signal, link id) of the Python callbacks, disconnected before the session closes
         self._estimator = Estimator(kinematics(version))
 
     # -- connection ---------------------------------------------------------------------------------
@@ -143,13 +144,14 @@ class NaoqiRobot:
             self.session.connect(url, _async=True).value(int(timeout * 1000))
         except RuntimeError as e:
             raise RobotLost(f"cannot reach the robot at {url}: {_message(e)}") from None
-        self.session.disconnected.connect(lambda reason: self._lost.set())
+        self._links.append((self.session.disconnected,
+                            self.session.disconnected.connect(lambda reason: self._lost.set())))
         self.motion = self._service("ALMotion")
         self.memory = self._service("ALMemory")
         self.posture = self._service("ALRobotPosture")
         for key in FALL_EVENTS:
             subscriber = self.memory.subscriber(key)
-            subscriber.signal.connect(lambda value, key=key: self._fall(key))
+            self._links.append((subscriber.signal, subscriber.signal.connect(lambda value, key=key: self._fall(key))))
             self._subscribers.append(subscriber)
 
     def _service(self, name: str):
@@ -290,6 +292,16 @@ class NaoqiRobot:
             self._call(self.motion, "setStiffnesses", "Body", 0.0)
 
     def close(self) -> None:
+        """Disconnect the callbacks, then the session: a callback that libqi's threads run while the
+        interpreter exits (``disconnected`` fires as the session closes) aborts the process ("FATAL:
+        exception not rethrown", exit -6 instead of the run's status; seen once in ~400 runs of the tests)."""
+        for signal, link in self._links:
+            try:
+                signal.disconnect(link)
+            except RuntimeError:  # the session is already gone
+                pass
+        self._links.clear()
+        self._subscribers.clear()
         if self.session is not None and self.session.isConnected():
             self.session.close()
 
