@@ -7,10 +7,10 @@ against the seed's settling times (2.4 s double, 0.75 s single pitch, 2.7 s sing
 pushes the tuning also weighs (`StepExperiment.push`): a 0.1 s push on the torso, each way along the axis,
 that moves the capture point 80 % of the way to the support polygon's edge, closed and open loop.
 Table 2: every clip of ../shared/mocap (all formats naomimic reads) and the built-in motion in the
-simulator, balance on and off: falls, the GCoM margin, time in single support (person vs robot),
-direction similarity and the realtime factor (simulated s per wall-clock s, one core; the median of
-three timings of the same, deterministic run), with the physics alone as its baseline (MuJoCo
-stepping the standing robot, no controller).
+simulator, balance on and off: falls, the GCoM margin, time in single support (person vs robot, and the
+robot's before the balancer released the swing foot), direction similarity and the realtime factor
+(simulated s per wall-clock s, one core; the median of three timings of the same, deterministic run),
+with the physics alone as its baseline (MuJoCo stepping the standing robot, no controller).
 Table 3: the same clips as motions they are not, balance on: played 1.15 and 1.3 x faster, mirrored
 (left <-> right), and mirrored at both speeds, a stand-in for the other real clips acceptance runs.
 """
