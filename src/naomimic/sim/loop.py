@@ -55,7 +55,7 @@ class SimulationResult:
         SHIFT: a leg that could not reach the floor, or the robot rocking onto one sole), not the swing
         foot it released (SINGLE, LAND). All False without a balancer (the summary then says None)."""
         held = np.array([s is not None and s.phase in (Phase.DOUBLE, Phase.SHIFT) for s in self.status], bool)
-        return self.robot_single_support() & held.reshape(-1)
+        return self.robot_single_support() & held
 
     def summary(self) -> dict:
         dt = 1.0 / CONTROL_RATE
