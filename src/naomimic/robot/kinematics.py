@@ -96,7 +96,7 @@ def mirror_sign(robot: Robot, right_joint: str) -> float:
     return float(np.sign(robot.joint(right_joint).axis @ (-MIRROR[:3, :3] @ left)))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _mul(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
     """out = A B for rigid transforms (4 x 4, last row 0 0 0 1)."""
     for i in range(3):
@@ -105,7 +105,7 @@ def _mul(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
     out[3, 0], out[3, 1], out[3, 2], out[3, 3] = 0.0, 0.0, 0.0, 1.0
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def rotate(R: np.ndarray, v: np.ndarray) -> np.ndarray:
     """R (3, 3) @ v (3,) in compiled code, unrolled (numba's @ calls BLAS, slow for 3-vectors)."""
     return np.array([R[0, 0] * v[0] + R[0, 1] * v[1] + R[0, 2] * v[2],
@@ -113,13 +113,13 @@ def rotate(R: np.ndarray, v: np.ndarray) -> np.ndarray:
                      R[2, 0] * v[0] + R[2, 1] * v[1] + R[2, 2] * v[2]])
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def transform(T: np.ndarray, v: np.ndarray) -> np.ndarray:
     """The point v (3,) of frame T (4, 4) in T's parent frame, in compiled code."""
     return rotate(T[:3, :3], v) + T[:3, 3]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def rotated_com(R: np.ndarray, F: np.ndarray, coms: np.ndarray, masses: np.ndarray) -> np.ndarray:
     """R @ the whole-body CoM (3,) for link frames ``F`` (L, 4, 4), link CoMs (L, 3) and masses (L,)
     (eq. 21), in compiled code."""
