@@ -52,7 +52,7 @@ from ..human.filters import OneEuro
 from ..robot.description import Robot
 from ..robot.ik import Solver, solve_frame
 from ..robot.kinematics import kinematics, link_frames, rotate
-from .compliance import Compliance
+from .compliance import Compliance, compensate
 from .contact import MIN_KNEE, place, upright
 from .pid import PID, Gains
 from .state import BodyState, Estimator, ground
@@ -80,6 +80,8 @@ STANCE_X = 0.02  # m: the feet's fore-aft offset is kept within this (the robot 
 STANCE_Y = (0.09, 0.14)  # m: and their lateral distance within this (hip joints are 0.10 m apart)
 UNLOADED = 0.3  # share of the weight on the swing foot's FSRs below which it may lift
 SHIFT_ITERATIONS = 3  # rounds of IK and feedforward per tick (each leaves ~1/4 of the shift's change)
+LEANING = ("AnklePitch", "HipPitch", "AnkleRoll", "HipRoll")  # the joints a correction moves, per leg
+BOTH, LEFT_ONLY, RIGHT_ONLY = np.array([True, True]), np.array([True, False]), np.array([False, True])
 
 
 class Phase(enum.IntEnum):
@@ -165,8 +167,7 @@ class AnkleStrategy:
         self._lifting = False  # whether the person stands on the stance foot (see _advance)
         self._gyro = np.zeros(3)  # the torso's angular rate (rad/s, torso axes), from the IMU
         self._posed = ((-1, np.eye(3)), (-1, np.eye(3)))  # (stance sole, torso orientation) of the last 2 poses
-        self._joints = {s: [robot.index(s + j) for j in ("AnklePitch", "HipPitch", "AnkleRoll", "HipRoll")]
-                        for s in "LR"}
+        self._legs = np.array([[robot.index(s + j) for j in LEANING] for s in "LR"])  # (2, 4) `LEANING` joints
 
     # -- phases -----------------------------------------------------------------------------------------
     def set_phase(self, phase: Phase, stance: int) -> None:
@@ -179,8 +180,7 @@ class AnkleStrategy:
         self.damping = (pitch.damping, roll.damping)
 
     def _advance(self, human: Support, weight: Support, state: BodyState, inside: float) -> None:
-        side = {Support.DOUBLE: -1, Support.LEFT: 0, Support.RIGHT: 1}
-        wanted, leaning = side[human], side[weight]
+        wanted, leaning = int(human) - 1, int(weight) - 1  # the stance side (0 left, 1 right), or -1: both
         if self.phase == Phase.DOUBLE and (wanted >= 0 or leaning >= 0):
             self.set_phase(Phase.SHIFT, wanted if wanted >= 0 else leaning)
         elif self.phase == Phase.SHIFT:
@@ -231,7 +231,7 @@ class AnkleStrategy:
         self._theta, reference, self._velocity, self._capture = _sense(
             state.com, state.soles, state.centres, state.heading, self.weight, self.side, single, self._theta,
             self._velocity, dt)
-        self._rate = float(np.abs(self._velocity).max())
+        self._rate = max(abs(float(self._velocity[0])), abs(float(self._velocity[1])))
         polygon = self.hull(state.corners[single] if single >= 0 else state.corners.reshape(-1, 2))
         inside = margin(polygon, state.com[:2])
         stance = margin(state.corners[self.stance], state.com[:2]) if self.stance >= 0 else inside
@@ -255,45 +255,25 @@ class AnkleStrategy:
         self._posed = self._posed[1:] + ((foot, torso),)
         return q
 
-    def _posed_rate(self, dt: float) -> np.ndarray:
-        """The torso's angular rate (rad/s, torso axes) that the last two solved poses ask for, from their
-        torso orientations R on the stance sole: the axial part of R_prev^T R / dt (zero while there are
-        not two, or they stand on different soles)."""
-        (before, R0), (now, R1) = self._posed
-        if before != now or dt <= 0:
-            return np.zeros(3)
-        D = R0.T @ R1
-        return np.array([D[2, 1] - D[1, 2], D[0, 2] - D[2, 0], D[1, 0] - D[0, 1]]) / (2.0 * dt)
-
-    def _room(self, q: np.ndarray, sides: str, axis: int) -> tuple[float, float]:
-        """The range of a correction (``axis`` 0: pitch b, 1: roll a) that keeps the ankles, and for roll
-        the hips, within their limits. The roll limits of the two hips differ (mirrored), so a clipped
-        hip would break the legs' parallelogram and lift a foot; both HipPitch ranges are equal, and a
-        clipped hip pitch only tilts the torso a little."""
-        lo, hi = -LIMIT, LIMIT
-        for side in sides:
-            ankle, hip = self._joints[side][2 * axis], self._joints[side][2 * axis + 1]
-            lo, hi = max(lo, self.robot.lower[ankle] - q[ankle]), min(hi, self.robot.upper[ankle] - q[ankle])
-            if axis == 1:
-                lo, hi = max(lo, q[hip] - self.robot.upper[hip]), min(hi, q[hip] - self.robot.lower[hip])
-        return lo, max(lo, hi)
+    def loaded(self) -> np.ndarray:
+        """(2,) bool: the legs the corrections act on, both feet's while both are planted (DOUBLE, SHIFT),
+        else the stance leg's."""
+        if self.phase in (Phase.DOUBLE, Phase.SHIFT):
+            return BOTH
+        return (LEFT_ONLY, RIGHT_ONLY)[self.stance]
 
     def correct(self, q: np.ndarray, dt: float) -> np.ndarray:
         """The IK's joint vector with the feedback's ankle corrections on the loaded legs."""
-        sides = "LR" if self.phase in (Phase.DOUBLE, Phase.SHIFT) else "LR"[self.stance]
+        loaded = self.loaded()
         # b = -pid(theta_x): CoM ahead (theta_x > 0) -> b > 0 (ankles up); a = pid(theta_y): CoM left -> a < 0
         if self.feedback:
-            lo, hi = self._room(q, sides, 0)
-            self._held = (-self.pitch(0.0, self._capture[0], dt, (-hi, -lo)),
-                          self.roll(0.0, self._capture[1], dt, self._room(q, sides, 1)))
+            pitch_lo, pitch_hi, roll_lo, roll_hi = _room(q, self._legs, loaded, self.robot.lower, self.robot.upper,
+                                                         LIMIT)
+            capture_x, capture_y = self._capture.tolist()
+            self._held = (-self.pitch(0.0, capture_x, dt, (-pitch_hi, -pitch_lo)),
+                          self.roll(0.0, capture_y, dt, (roll_lo, roll_hi)))
         b, a = self._held[0] + self.disturbance[0], self._held[1] + self.disturbance[1]
-        out = q.copy()
-        for side in sides:
-            ankle_pitch, hip_pitch, ankle_roll, hip_roll = self._joints[side]
-            out[ankle_pitch] += b
-            out[hip_pitch] -= b
-            out[ankle_roll] += a
-            out[hip_roll] -= a
+        out = _lean(q, self._legs, loaded, b, a)
         if self.compensate_sag:
             # Once the person stands on one foot, the robot's stance leg is compensated as if it carried the
             # whole weight even while both its feet are still down (SHIFT): that unloads the other foot sooner
@@ -302,17 +282,67 @@ class AnkleStrategy:
             # instead of ~50 %. A shift only because the person leans keeps the split: the lone-stance model
             # rocked the robot onto one sole (16 mm) in the Bandai bow.
             lone = self.phase in (Phase.SINGLE, Phase.LAND) or (self.phase == Phase.SHIFT and self._lifting)
-            out = self.compliance.compensate(out, self.stance if lone else -1)
+            compensate(out, self.stance if lone else -1, *self.compliance.arrays)
         if self.feedback:  # the torso's damping: a rate term, added to the pose the servos hold, not part of it
-            swing = self._gyro - self._posed_rate(dt)
-            for side in sides:
-                out[self._joints[side][1]] += self.damping[0] * swing[1]
-                out[self._joints[side][3]] += self.damping[1] * swing[0]
+            (before, R0), (now, R1) = self._posed
+            _damp(out, self._legs, loaded, self.damping[0], self.damping[1], self._gyro, R0, R1,
+                  before == now and dt > 0, dt)
         gcom, reference, polygon, inside = self._report
         self.status = BalanceStatus(self.phase, self.stance, gcom, reference, polygon, inside, self._theta,
                                     self._capture, np.array([b, a]),
                                     np.array([[-t for t in self.pitch.terms], self.roll.terms]))
         return out
+
+
+@numba.njit(cache=True)
+def _room(q, legs, loaded, lower, upper, limit):
+    """(pitch lo, hi, roll lo, hi): the ranges of the corrections b and a within +-``limit`` that keep the
+    ``loaded`` legs' ankles, and for roll their hips, within their ranges (``legs`` (2, 4) the `LEANING`
+    joints). The roll limits of the two hips differ (mirrored), so a clipped hip would break the legs'
+    parallelogram and lift a foot; both HipPitch ranges are equal, and a clipped hip pitch only tilts
+    the torso a little."""
+    pitch_lo, pitch_hi, roll_lo, roll_hi = -limit, limit, -limit, limit
+    for s in range(2):
+        if loaded[s]:
+            ankle_pitch, ankle_roll, hip_roll = legs[s, 0], legs[s, 2], legs[s, 3]
+            pitch_lo, pitch_hi = max(pitch_lo, lower[ankle_pitch] - q[ankle_pitch]), min(pitch_hi, upper[ankle_pitch] - q[ankle_pitch])
+            roll_lo, roll_hi = max(roll_lo, lower[ankle_roll] - q[ankle_roll]), min(roll_hi, upper[ankle_roll] - q[ankle_roll])
+            roll_lo, roll_hi = max(roll_lo, q[hip_roll] - upper[hip_roll]), min(roll_hi, q[hip_roll] - lower[hip_roll])
+    return pitch_lo, max(pitch_lo, pitch_hi), roll_lo, max(roll_lo, roll_hi)
+
+
+@numba.njit(cache=True)
+def _lean(q, legs, loaded, b, a):
+    """``q`` with the ``loaded`` legs leaning as rigid bodies about their ankles: AnklePitch += b,
+    HipPitch -= b, AnkleRoll += a, HipRoll -= a."""
+    out = q.copy()
+    for s in range(2):
+        if loaded[s]:
+            out[legs[s, 0]] += b
+            out[legs[s, 1]] -= b
+            out[legs[s, 2]] += a
+            out[legs[s, 3]] -= a
+    return out
+
+
+@numba.njit(cache=True)
+def _damp(out, legs, loaded, pitch_damping, roll_damping, gyro, before, after, posed, dt):
+    """The torso's damping, in place on the loaded hips: HipPitch += d_pitch w_y, HipRoll += d_roll w_x,
+    w the ``gyro``'s rate minus the rate the last two solved poses ask for (if ``posed``: the same stance
+    sole), from their torso orientations: the axial part of before^T after / dt."""
+    wx, wy = gyro[0], gyro[1]
+    if posed:
+        D = np.zeros((3, 3))
+        for i in range(3):
+            for j in range(3):
+                for k in range(3):
+                    D[i, j] += before[k, i] * after[k, j]
+        wx -= (D[2, 1] - D[1, 2]) / (2.0 * dt)
+        wy -= (D[0, 2] - D[2, 0]) / (2.0 * dt)
+    for s in range(2):
+        if loaded[s]:
+            out[legs[s, 1]] += pitch_damping * wy
+            out[legs[s, 3]] += roll_damping * wx
 
 
 @numba.njit(cache=True)

@@ -26,7 +26,7 @@ LEG = ("HipYawPitch", "HipRoll", "HipPitch", "KneePitch", "AnklePitch", "AnkleRo
 
 
 class Compliance:
-    """``compliance.compensate(q, world, stance)`` -> the command whose servos settle at ``q``."""
+    """``compliance.compensate(q, stance)`` -> the command whose servos settle at ``q``."""
 
     def __init__(self, kin: Kinematics):
         robot = kin.robot
@@ -53,19 +53,25 @@ class Compliance:
         self.feet = np.array([kin.link_index(robot.joint(f"{s}AnkleRoll").child) for s in "LR"])
         self.centres = np.array([np.append(robot.sole_corners(s).mean(axis=0), -robot.sole_height) for s in "LR"])
         self.half = np.array([np.ptp(robot.sole_x) / 2, np.ptp(robot.sole_y) / 2])
-
-    def torques(self, q: np.ndarray, stance: int) -> np.ndarray:
-        """Static joint torques (26,) N m of the legs for pose ``q`` with the ``stance`` sole (0 left, 1
-        right; -1 both, world axes from the left one) flat on the floor, carrying the weight."""
-        tau = np.zeros(len(self.robot.joint_names))
-        tau[self.joints] = _leg_torques(np.ascontiguousarray(q, dtype=float)[None], self.kin.chain, self.kin.coms,
-                                        self.kin.masses, self.moved, self.masks, self.axes, self.feet, self.centres,
-                                        self.half, self.weight, stance)
-        return tau
+        # the compiled `compensate`'s per-robot arguments, after the pose and the stance
+        self.arrays = (kin.chain, kin.coms, kin.masses, self.moved, self.masks, self.axes, self.feet, self.centres,
+                       self.half, self.weight, self.joints, self.stiffness)
 
     def compensate(self, q: np.ndarray, stance: int) -> np.ndarray:
         """The command that makes the loaded servos settle at ``q``: q + tau / stiffness."""
-        return q + self.torques(q, stance) / self.stiffness
+        out = np.array(q, dtype=float)
+        compensate(out, stance, *self.arrays)
+        return out
+
+
+@numba.njit(cache=True)
+def compensate(q, stance, chain, coms, masses, moved, masks, axes, feet, centres, half, weight, joints, stiffness):
+    """`Compliance.compensate` in place on ``q`` (26,), in compiled code: q[j] += tau_j / stiffness on the legs'
+    ``joints`` (2, 6)."""
+    tau = _leg_torques(q[None], chain, coms, masses, moved, masks, axes, feet, centres, half, weight, stance)
+    for s in range(2):
+        for k in range(joints.shape[1]):
+            q[joints[s, k]] += tau[s, k] / stiffness
 
 
 @numba.njit(cache=True)

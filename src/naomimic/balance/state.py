@@ -55,7 +55,8 @@ class Estimator:
         com, soles, corners, centres = _measure(np.ascontiguousarray(q, dtype=float)[None], kin.chain,
                                                 np.ascontiguousarray(torso, dtype=float), kin.coms, kin.masses,
                                                 self.feet, self.corners, self.origin)
-        load = (float(fsr[:4].sum()) / self.weight, float(fsr[4:].sum()) / self.weight)
+        forces = fsr.tolist()
+        load = (sum(forces[:4]) / self.weight, sum(forces[4:]) / self.weight)
         return BodyState(com, soles, corners, centres, math.atan2(torso[1, 0], torso[0, 0]), load)
 
 
