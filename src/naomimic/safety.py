@@ -24,17 +24,21 @@ import numba
 import numpy as np
 
 from .robot.description import Robot
-from .robot.limits import clamp, clip_to_limits, coupled_range, couplings
+from .robot.limits import clip_vector, clamp, clip_to_limits, coupled_range, couplings
 
 SPEED_FRACTION = 0.8
 MAX_ACCELERATION = 30.0  # rad/s^2, all joints
 
 
 @numba.njit(cache=True)
-def limit_step(target, q, v, dt, lower, upper, vmax, amax, couplings, tables, out_q, out_v):
-    """One command: (q, v) -> (out_q, out_v) towards ``target``; couplings rows [leader, follower, table]."""
+def limit_step(target, q, v, dt, lower, upper, vmax, amax, couplings, tables, hips, out_q, out_v):
+    """One command: (q, v) -> (out_q, out_v) towards ``target``, which is first clipped to the joint and
+    coupled ranges (braking towards the range, not into it) with RHipYawPitch = LHipYawPitch (``hips``);
+    couplings rows [leader, follower, table]."""
+    goal = clip_vector(target, lower, upper, couplings, tables)
+    goal[hips[1]] = goal[hips[0]]
     for i in range(q.shape[0]):
-        e = target[i] - q[i]
+        e = goal[i] - q[i]
         x = abs(e) / (amax[i] * dt * dt)
         n = math.floor(math.sqrt(0.25 + 2.0 * x) - 0.5)
         brake = (n + (x - 0.5 * n * (n + 1)) / (n + 1)) * amax[i] * dt
@@ -59,7 +63,7 @@ class SafetyLayer:
         self.vmax = robot.max_velocity * speed_fraction
         self.amax = np.full(len(robot.joint_names), float(max_acceleration))
         self.couplings, self.tables = couplings(robot.version)
-        self._hips = robot.index("LHipYawPitch"), robot.index("RHipYawPitch")
+        self._hips = np.array([robot.index("LHipYawPitch"), robot.index("RHipYawPitch")])
         self.q: np.ndarray | None = None
         self.v = np.zeros(len(robot.joint_names))
 
@@ -73,11 +77,9 @@ class SafetyLayer:
         if self.q is None:
             self.reset(target)
             return self.q.copy()
-        target = clip_to_limits(np.array(target, float), self.robot)  # brake towards the range, not into it
-        target[self._hips[1]] = target[self._hips[0]]
         q, v = np.empty_like(self.q), np.empty_like(self.q)
-        limit_step(target, self.q, self.v, max(dt, 1e-6), self.lower, self.upper, self.vmax, self.amax,
-                   self.couplings, self.tables, q, v)
+        limit_step(np.asarray(target, float), self.q, self.v, max(dt, 1e-6), self.lower, self.upper, self.vmax,
+                   self.amax, self.couplings, self.tables, self._hips, q, v)
         self.q, self.v = q, v
         return q.copy()
 

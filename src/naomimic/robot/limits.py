@@ -51,7 +51,9 @@ def couplings(version: str) -> tuple[np.ndarray, np.ndarray]:
 
 
 @numba.njit(cache=True)
-def _clip_vector(q, lower, upper, pairs, tables):
+def clip_vector(q, lower, upper, pairs, tables):
+    """`clip_to_limits` of one joint vector (26,) in compiled code: a new vector; ``pairs`` and ``tables``
+    from `couplings`."""
     out = np.minimum(np.maximum(q, lower), upper)
     for c in range(pairs.shape[0]):
         lo, hi = coupled_range(tables[pairs[c, 2]], out[pairs[c, 0]])
@@ -63,7 +65,7 @@ def clip_to_limits(q: np.ndarray, robot: Robot) -> np.ndarray:
     """Joint vectors (..., 26) clipped to the joint ranges and then to the coupled ranges."""
     pairs, tables = couplings(robot.version)
     if q.ndim == 1:
-        return _clip_vector(np.asarray(q, float), robot.lower, robot.upper, pairs, tables)
+        return clip_vector(np.asarray(q, float), robot.lower, robot.upper, pairs, tables)
     q = np.clip(q, robot.lower, robot.upper)
     for i, j, k in pairs:
         q[..., j] = np.clip(q[..., j], np.interp(q[..., i], tables[k, :, 0], tables[k, :, 1]),
