@@ -95,14 +95,20 @@ class Report:
 
 class _State:
     """The cleaner's memory per joint: last accepted position and time, whether that is confirmed,
-    and the recent lengths of each bone."""
+    and the recent lengths of each bone (as they came, a ring of `WINDOW`, and sorted)."""
 
     def __init__(self):
         self.last = np.full((len(JOINTS), 3), np.nan)
         self.last_time = np.full(len(JOINTS), np.nan)
         self.confirmed = np.zeros(len(JOINTS), np.bool_)
         self.lengths = np.full((len(BONES), WINDOW), np.nan)
+        self.ordered = np.full((len(BONES), WINDOW), np.nan)  # each row's first min(count, WINDOW) ascending
         self.counts = np.zeros(len(BONES), np.int64)
+
+    @property
+    def arrays(self) -> tuple[np.ndarray, ...]:
+        """The compiled `_step`'s state arguments, after the time and the frame."""
+        return self.last, self.last_time, self.confirmed, self.lengths, self.ordered, self.counts
 
 
 def clean(skeleton: Skeleton, limits: Limits = Limits()) -> tuple[Skeleton, Report]:
@@ -116,8 +122,7 @@ def clean(skeleton: Skeleton, limits: Limits = Limits()) -> tuple[Skeleton, Repo
     keep[1:] &= np.diff(times) > 0  # sorted: a frame at the time of the one before it is a duplicate
     state = _State()
     out = positions[keep].copy()
-    outliers, swaps = _clean_batch(times[keep], out, state.last, state.last_time, state.confirmed,
-                                   state.lengths, state.counts, limits.array())
+    outliers, swaps = _clean_batch(times[keep], out, *state.arrays, limits.array())
     report = Report(len(out), len(times) - len(out), reordered, outliers, swaps,
                     int(np.count_nonzero(np.isnan(out).any(axis=-1))))
     return Skeleton(times[keep], out, skeleton.source), report
@@ -131,18 +136,19 @@ class Cleaner:
         self._limits = limits.array()
         self._state = _State()
         self._time = -np.inf
-        self._counts = [0, 0, 0, 0, 0]  # frames, dropped, outliers, swaps, missing
+        self._frames = self._dropped = self._outliers = self._swaps = self._missing = 0
 
     def __call__(self, t: float, joints: np.ndarray) -> np.ndarray | None:
         t = float(t)
         if not (math.isfinite(t) and t > self._time):
-            self._counts[1] += 1
+            self._dropped += 1
             return None
         self._time = t
         out = np.array(joints, dtype=float).reshape(len(JOINTS), 3)
         s = self._state
-        counts = _step(t, out, s.last, s.last_time, s.confirmed, s.lengths, s.counts, self._limits)
-        self._counts = [n + d for n, d in zip(self._counts, (1, 0, *counts))]
+        outliers, swaps, missing = _step(t, out, *s.arrays, self._limits)
+        self._frames, self._outliers = self._frames + 1, self._outliers + outliers
+        self._swaps, self._missing = self._swaps + swaps, self._missing + missing
         return out
 
     @property
@@ -152,12 +158,11 @@ class Cleaner:
 
     def lost_for(self, t: float) -> np.ndarray:
         """Per joint, the seconds since it was last accepted at time ``t`` (inf: never)."""
-        return np.where(np.isnan(self._state.last_time), np.inf, t - self._state.last_time)
+        return _lost_for(self._state.last_time, float(t))
 
     @property
     def report(self) -> Report:
-        frames, dropped, outliers, swaps, missing = self._counts
-        return Report(frames, dropped, 0, outliers, swaps, missing)
+        return Report(self._frames, self._dropped, 0, self._outliers, self._swaps, self._missing)
 
 
 def last_seen(skeleton: Skeleton) -> np.ndarray:
@@ -172,6 +177,15 @@ def lost_for(skeleton: Skeleton) -> np.ndarray:
     last = last_seen(skeleton)
     since = skeleton.times[:, None] - skeleton.times[np.maximum(last, 0)]
     return np.where(last < 0, np.inf, since)
+
+
+@numba.njit(cache=True)
+def _lost_for(last_time, t):
+    """`Cleaner.lost_for` compiled, from each joint's last accepted time (NaN: never)."""
+    lost = np.empty_like(last_time)
+    for j in range(len(last_time)):
+        lost[j] = np.inf if np.isnan(last_time[j]) else t - last_time[j]
+    return lost
 
 
 @numba.njit(cache=True)
@@ -224,7 +238,25 @@ def _unswap(joints, last, noise, ratio):
 
 
 @numba.njit(cache=True)
-def _step(t, joints, last, last_time, confirmed, lengths, counts, limits):
+def _insert(ordered, n, old, new):
+    """Into the ascending ``ordered[:n]`` insert ``new``, first taking out ``old`` once the window is full
+    (n = `WINDOW`): the sorted window the running median reads, kept in O(WINDOW) per length."""
+    if n == WINDOW:
+        i = 0
+        while ordered[i] != old:
+            i += 1
+        for k in range(i, n - 1):
+            ordered[k] = ordered[k + 1]
+        n -= 1
+    i = n
+    while i > 0 and ordered[i - 1] > new:
+        ordered[i] = ordered[i - 1]
+        i -= 1
+    ordered[i] = new
+
+
+@numba.njit(cache=True)
+def _step(t, joints, last, last_time, confirmed, lengths, ordered, counts, limits):
     """Clean one frame ``joints`` (15, 3) at time ``t`` in place, updating the state arrays; the
     numbers of samples rejected, of limb swaps undone and of joints missing after it."""
     reach, max_speed, noise, bone_change, ratio = limits[0], limits[1], limits[2], limits[3], limits[4]
@@ -255,10 +287,12 @@ def _step(t, joints, last, last_time, confirmed, lengths, counts, limits):
             continue
         n = min(counts[b], WINDOW)
         if n >= MIN_LENGTHS:
-            reference = np.median(lengths[b, :n])
+            half = n // 2
+            reference = ordered[b, half] if n % 2 else (ordered[b, half - 1] + ordered[b, half]) / 2
             if abs(length - reference) > bone_change * reference:
                 joints[child, :] = np.nan
                 outliers += 1
+        _insert(ordered[b], n, lengths[b, counts[b] % WINDOW], length)
         lengths[b, counts[b] % WINDOW] = length
         counts[b] += 1
     missing = 0
@@ -273,11 +307,11 @@ def _step(t, joints, last, last_time, confirmed, lengths, counts, limits):
 
 
 @numba.njit(cache=True)
-def _clean_batch(times, positions, last, last_time, confirmed, lengths, counts, limits):
+def _clean_batch(times, positions, last, last_time, confirmed, lengths, ordered, counts, limits):
     """`_step` over N frames (N, 15, 3) in place; the total numbers of rejections and swaps."""
     outliers, swaps = 0, 0
     for i in range(times.shape[0]):
-        o, s, _ = _step(times[i], positions[i], last, last_time, confirmed, lengths, counts, limits)
+        o, s, _ = _step(times[i], positions[i], last, last_time, confirmed, lengths, ordered, counts, limits)
         outliers += o
         swaps += s
     return outliers, swaps

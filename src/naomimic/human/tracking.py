@@ -41,15 +41,19 @@ def standing(joints: np.ndarray) -> np.ndarray:
 def hold_lost(last: np.ndarray, lost: np.ndarray, hold: float = HOLD, ease: float = EASE) -> np.ndarray:
     """The joints (15, 3) to imitate, from each one's ``last`` position (15, 3; NaN: never seen) and the
     seconds ``lost`` (15,) since it was there (0: it is)."""
-    if not (lost > hold).any():
-        return last
     return _held(np.asarray(last, dtype=float), np.asarray(lost, dtype=float), _stand(), hold, ease)
 
 
 @numba.njit(cache=True)
 def _held(last, lost, stand, hold, ease):
     """`hold_lost` compiled: each joint eased from ``last`` towards the standing pose by the smoothstep
-    of its time lost beyond ``hold``; a joint never seen (NaN) is at the standing pose."""
+    of its time lost beyond ``hold``; a joint never seen (NaN) is at the standing pose. ``last`` itself
+    while no joint has been lost for longer than ``hold``."""
+    held = False
+    for j in range(len(lost)):
+        held |= lost[j] > hold
+    if not held:
+        return last
     rest = _standing(last, stand)
     out = np.empty_like(last)
     for j in range(len(last)):
