@@ -30,8 +30,8 @@ STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 FSR_NAMES = tuple(f"{side}Fsr{corner}" for side in "LR" for corner in ("FL", "FR", "RL", "RR"))
 # MuJoCo's checks for NaN, infinite or huge positions, velocities and accelerations: on one it warns, resets
 # the state to the model's defaults and goes on stepping, so a diverged run would go on from a fresh robot
-BAD_STATE = tuple(int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
-                                   mujoco.mjtWarning.mjWARN_BADQACC))
+# (BADQPOS, BADQVEL, BADQACC: three in a row in mjtWarning)
+BAD_STATE = slice(int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQACC) + 1)
 
 
 @dataclass(frozen=True)
@@ -82,10 +82,13 @@ class Simulation:
         self._actuated = [i for i, n in enumerate(names) if n in hinges and n not in mjcf.FOLLOWERS]
         self._ctrl = np.array([self.model.actuator(names[i]).id for i in self._actuated])
         self._hinge = self._qpos >= 0
+        self._hinged = np.flatnonzero(self._hinge)
         self._fsr = np.array([self.model.sensor(n).adr[0] for n in FSR_NAMES])
-        self._encoders = np.array([self.model.sensor(names[i]).adr[0] for i in np.flatnonzero(self._hinge)])
-        self._gyro = self.model.sensor("imu_gyro").adr[0]
-        self._accel = self.model.sensor("imu_accel").adr[0]
+        self._encoders = np.array([self.model.sensor(names[i]).adr[0] for i in self._hinged])
+        gyro, accel = self.model.sensor("imu_gyro").adr[0], self.model.sensor("imu_accel").adr[0]
+        self._gyro, self._accel = slice(gyro, gyro + 3), slice(accel, accel + 3)
+        # MuJoCo's arrays are views of the data's buffers, the same objects for its lifetime: looked up once
+        self._sensors, self._bad_state = self.data.sensordata, self.data.warning.number[BAD_STATE]
         self._imu = self.model.site("imu").id
         self._torso = self.model.body("torso").id
         self._floor = self.model.geom("floor").id
@@ -130,8 +133,7 @@ class Simulation:
         self._until += duration
         while self.data.time < self._until - 0.5 * self._timestep:
             mujoco.mj_step(self.model, self.data)
-        warnings = self.data.warning
-        if any(warnings[w].number for w in BAD_STATE):
+        if self._bad_state.any():
             raise Diverged(f"the simulation diverged before t = {self._until:.3f} s (MuJoCo found NaN, infinite "
                            "or huge joint positions, velocities or accelerations)")
         return self.measure()
@@ -148,18 +150,17 @@ class Simulation:
         state, command, self._until = saved
         self.command = command.copy()
         mujoco.mj_setState(self.model, self.data, state, STATE)
-        for w in BAD_STATE:  # a state that was saved is a good one
-            self.data.warning[w].number = 0
+        self._bad_state[:] = 0  # a state that was saved is a good one
         mujoco.mj_forward(self.model, self.data)
         return self.measure()
 
     def measure(self) -> Measurement:
-        d = self.data
+        sensors = self._sensors
         q = self.command.copy()
-        q[self._hinge] = d.sensordata[self._encoders]
-        R = d.site_xmat[self._imu].reshape(3, 3).copy()
-        return Measurement(float(d.time), q, R, d.sensordata[self._gyro:self._gyro + 3].copy(),
-                           d.sensordata[self._accel:self._accel + 3].copy(), d.sensordata[self._fsr].copy())
+        q[self._hinged] = sensors[self._encoders]
+        R = self.data.site_xmat[self._imu].reshape(3, 3).copy()
+        return Measurement(self.data.time, q, R, sensors[self._gyro].copy(), sensors[self._accel].copy(),
+                           sensors[self._fsr])
 
     def fallen(self) -> bool:
         """A body that is not a foot touching the floor, or the CoM tipped beyond 45 deg over the soles."""
