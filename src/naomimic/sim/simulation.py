@@ -133,7 +133,7 @@ class Simulation:
         self._until += duration
         while self.data.time < self._until - 0.5 * self._timestep:
             mujoco.mj_step(self.model, self.data)
-        if self._bad_state.any():
+        if np.count_nonzero(self._bad_state):
             raise Diverged(f"the simulation diverged before t = {self._until:.3f} s (MuJoCo found NaN, infinite "
                            "or huge joint positions, velocities or accelerations)")
         return self.measure()
