@@ -47,6 +47,12 @@ def _norm(v: np.ndarray) -> float:
     return math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)
 
 
+@numba.njit(cache=True, inline="always")
+def _dot(a: np.ndarray, b: np.ndarray) -> float:
+    """a . b of 3-vectors (numba's @ calls BLAS, slow for 3-vectors)."""
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
 @numba.njit(cache=True)
 def _knee(hip, knee, ankle, hip0, ankle0, human_axis):
     """The knee for a hip -> ``ankle`` leg of the original thigh/shin lengths, bending forward about the
@@ -72,17 +78,17 @@ def _knee(hip, knee, ankle, hip0, ankle0, human_axis):
 def place(targets, floor, planted, shift, stance, anchor, min_knee, out):
     """`place_feet` compiled, into ``out`` (12, 3); ``stance`` NaN: none."""
     out[:] = targets
-    along = shift - (shift @ floor) * floor
+    along = shift - _dot(shift, floor) * floor
     ankles = np.empty((2, 3))  # after steps 1-2, before the common rise
     for s in range(2):
         ankles[s] = targets[_LEGS[s, 2]]
     if planted[0] and planted[1] and not np.isnan(stance[0]):
-        half = 0.5 * (stance - (stance @ floor) * floor)
+        half = 0.5 * (stance - _dot(stance, floor) * floor)
         mid = 0.5 * (ankles[0] + ankles[1]) if anchor < 0 else ankles[anchor] + (-half if anchor == 0 else half)
         for s in range(2):  # each ankle keeps its height along the floor normal, takes its stance place
             place = mid + (half if s == 0 else -half)
-            ankles[s] = place + ((ankles[s] - place) @ floor) * floor
-    heights = np.array([ankles[s] @ floor for s in range(2)])
+            ankles[s] = place + _dot(ankles[s] - place, floor) * floor
+    heights = (_dot(ankles[0], floor), _dot(ankles[1], floor))
     level = np.inf
     for s in range(2):
         if planted[s]:
@@ -98,9 +104,9 @@ def place(targets, floor, planted, shift, stance, anchor, min_knee, out):
             thigh, shin = _norm(knee - hip), _norm(ankle - knee)
             reach = math.sqrt(thigh**2 + shin**2 + 2.0 * thigh * shin * math.cos(min_knee))
             v = ankles[s] - hip
-            vn = v @ floor
-            if v @ v > reach**2:  # the smallest lift l with |v + l n| = reach
-                lower = max(lower, -vn - math.sqrt(max(vn**2 - (v @ v - reach**2), 0.0)))
+            vn = _dot(v, floor)
+            if _dot(v, v) > reach**2:  # the smallest lift l with |v + l n| = reach
+                lower = max(lower, -vn - math.sqrt(max(vn**2 - (_dot(v, v) - reach**2), 0.0)))
     lower = min(lower, MAX_LOWER)
     for s in range(2):
         hip, knee, ankle = _LEGS[s]
