@@ -24,7 +24,7 @@ import numba
 import numpy as np
 
 from .robot.description import Robot
-from .robot.limits import clip_vector, clamp, clip_to_limits, coupled_range, couplings
+from .robot.limits import clamp, clip_to_limits, clip_vector, coupled_range, couplings
 
 SPEED_FRACTION = 0.8
 MAX_ACCELERATION = 30.0  # rad/s^2, all joints

@@ -304,10 +304,11 @@ def _room(q, legs, loaded, lower, upper, limit):
     pitch_lo, pitch_hi, roll_lo, roll_hi = -limit, limit, -limit, limit
     for s in range(2):
         if loaded[s]:
-            ankle_pitch, ankle_roll, hip_roll = legs[s, 0], legs[s, 2], legs[s, 3]
-            pitch_lo, pitch_hi = max(pitch_lo, lower[ankle_pitch] - q[ankle_pitch]), min(pitch_hi, upper[ankle_pitch] - q[ankle_pitch])
-            roll_lo, roll_hi = max(roll_lo, lower[ankle_roll] - q[ankle_roll]), min(roll_hi, upper[ankle_roll] - q[ankle_roll])
-            roll_lo, roll_hi = max(roll_lo, q[hip_roll] - upper[hip_roll]), min(roll_hi, q[hip_roll] - lower[hip_roll])
+            ankle = legs[s, 0]  # pitch: the ankle's range
+            pitch_lo, pitch_hi = max(pitch_lo, lower[ankle] - q[ankle]), min(pitch_hi, upper[ankle] - q[ankle])
+            ankle, hip = legs[s, 2], legs[s, 3]  # roll: the ankle's and the hip's (which moves by -a)
+            roll_lo, roll_hi = max(roll_lo, lower[ankle] - q[ankle]), min(roll_hi, upper[ankle] - q[ankle])
+            roll_lo, roll_hi = max(roll_lo, q[hip] - upper[hip]), min(roll_hi, q[hip] - lower[hip])
     return pitch_lo, max(pitch_lo, pitch_hi), roll_lo, max(roll_lo, roll_hi)
 
 
