@@ -14,6 +14,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 import urllib.request
 from contextlib import contextmanager
@@ -283,6 +284,21 @@ def test_imu_angles_round_trip():
         R = torso_rotation(roll, pitch)
         assert np.allclose(R @ R.T, np.eye(3)) and np.allclose(inertial_angles(R), (roll, pitch))
     assert torso_rotation(0.0, 0.2)[0, 2] > 0  # AngleY > 0: the torso's z axis leans forward (+x)
+
+
+def test_a_diverged_simulation_stops_the_stand_in(capsys, monkeypatch, tmp_path):
+    """The simulated body's ticker ends with one line instead of dying in its thread while the stand-in
+    serves a frozen robot: the stand-in stops, so its clients lose the robot."""
+    from naomimic.outputs.standin import Body
+
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes the warning to MUJOCO_LOG.TXT
+    body = Body("v6", simulate=True)
+    body.sim.data.qvel[:] = 1e12  # what an unstable integration produces
+    stop = threading.Event()
+    body.run(stop)  # returns: a raise would end the ticker's thread and leave the stand-in running
+    assert stop.is_set()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("stand-in: the simulation diverged") and err[0].endswith("stopping")
 
 
 def test_sensor_keys_and_versions():

@@ -43,6 +43,7 @@ from collections.abc import Callable
 import numpy as np
 import qi
 
+from ..errors import Diverged
 from ..robot.description import DEFAULT_VERSION, VERSIONS, load_robot
 from .naoqi import FSR_CORNERS, FSR_KEY, INERTIAL_KEY, JOINT_KEY, G, inertial_angles
 
@@ -211,10 +212,16 @@ class Body:
             subscriber.signal(value)
 
     def run(self, stop: threading.Event) -> None:
-        """Tick in real time until ``stop``; a late tick is not caught up."""
+        """Tick in real time until ``stop``; a late tick is not caught up. A diverged simulation stops the
+        stand-in, with one line on stderr: its clients then lose the robot, as they would a crashed NAOqi."""
         next_tick = time.perf_counter()
         while not stop.is_set():
-            self.step()
+            try:
+                self.step()
+            except Diverged as e:
+                print(f"stand-in: {e}; stopping", file=sys.stderr, flush=True)
+                stop.set()
+                return
             next_tick = max(next_tick + self.tick, time.perf_counter())
             time.sleep(max(0.0, next_tick - time.perf_counter()))
 
