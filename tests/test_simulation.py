@@ -183,6 +183,23 @@ def test_simulate_command_writes_the_summary(tmp_path):
     assert summary["fell"] is False and summary["frames"] > 3000
 
 
+def test_demo_the_readmes_main_command_writes_its_report(tmp_path):
+    """`naomimic demo`: the built-in motion in the simulator, standing throughout; it prints the summary and
+    where the report is, and the report's page, video, plots and summary are all there."""
+    run = subprocess.run([sys.executable, "-m", "naomimic.cli", "demo", "-o", tmp_path / "demo"],
+                         capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr
+    summary = json.loads(run.stdout)
+    assert summary["source"] == "builtin" and summary["fell"] is False and summary["single_support_s_robot"] > 5.0
+    index = tmp_path / "demo" / "index.html"
+    assert f"report: {index}" in run.stderr.splitlines()
+    page = index.read_text()
+    for name in ("robot.mp4", "plots/gcom.png", "plots/pid.png", "plots/joints.png"):
+        assert f'"{name}"' in page and (index.parent / name).stat().st_size > 1000
+    assert (index.parent / "robot.mp4").read_bytes()[4:8] == b"ftyp"  # an MP4 container
+    assert json.loads((index.parent / "summary.json").read_text()) == summary
+
+
 def test_step_response_command_reports_both_loops_and_the_pushes(tmp_path):
     out, plot = tmp_path / "r.json", tmp_path / "r.png"
     run = subprocess.run([sys.executable, "-m", "naomimic.cli", "step-response", "--phase", "single-roll", "--push",
