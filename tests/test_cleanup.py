@@ -82,6 +82,22 @@ def test_a_broken_bone_is_rejected():
     assert np.isnan(cleaned.positions[300, INDEX["left_hand"]]).all() and report.outliers == 1
 
 
+@given(st.lists(st.floats(0.05, 0.6), min_size=1, max_size=200))
+@settings(max_examples=50, deadline=None)
+def test_the_bone_rule_reads_the_running_median_of_the_last_window(lengths):
+    """The window the bone rule reads its running median from holds the last `WINDOW` lengths, sorted,
+    through the window filling and sliding (repeated lengths included)."""
+    from naomimic.human.cleanup import WINDOW, _insert
+
+    lengths = [round(x, 2) for x in lengths]  # repeated values: exactly one copy leaves the window
+    ordered = np.full(WINDOW, np.nan)
+    for k, length in enumerate(lengths):
+        n = min(k, WINDOW)
+        _insert(ordered, n, lengths[k - WINDOW] if k >= WINDOW else np.nan, length)
+        window = lengths[max(0, k + 1 - WINDOW):k + 1]
+        assert np.array_equal(ordered[:len(window)], np.sort(window))
+
+
 @pytest.mark.parametrize(("joints", "per_frame"), [(ARM, 1), (LEG, 1), (("knee", "foot"), 1), (ARM + LEG, 2)])
 def test_left_right_swaps_are_undone(joints, per_frame):
     """A tracker flipping a limb, the distal joints of a leg, or the whole body for 10 frames."""
