@@ -332,14 +332,15 @@ def _damp(out, legs, loaded, pitch_damping, roll_damping, gyro, before, after, p
     w the ``gyro``'s rate minus the rate the last two solved poses ask for (if ``posed``: the same stance
     sole), from their torso orientations: the axial part of before^T after / dt."""
     wx, wy = gyro[0], gyro[1]
-    if posed:
-        D = np.zeros((3, 3))
-        for i in range(3):
-            for j in range(3):
-                for k in range(3):
-                    D[i, j] += before[k, i] * after[k, j]
-        wx -= (D[2, 1] - D[1, 2]) / (2.0 * dt)
-        wy -= (D[0, 2] - D[2, 0]) / (2.0 * dt)
+    if posed:  # D = before^T after: only D[2, 1] - D[1, 2] and D[0, 2] - D[2, 0] are needed
+        d21, d12, d02, d20 = 0.0, 0.0, 0.0, 0.0
+        for k in range(3):
+            d21 += before[k, 2] * after[k, 1]
+            d12 += before[k, 1] * after[k, 2]
+            d02 += before[k, 0] * after[k, 2]
+            d20 += before[k, 2] * after[k, 0]
+        wx -= (d21 - d12) / (2.0 * dt)
+        wy -= (d02 - d20) / (2.0 * dt)
     for s in range(2):
         if loaded[s]:
             out[legs[s, 1]] += pitch_damping * wy
