@@ -27,7 +27,8 @@ qi = pytest.importorskip("qi", reason="the NAOqi Python SDK is not installed (pi
 qi.logging.setLevel(qi.logging.ERROR)
 
 from naomimic.errors import InputError  # noqa: E402
-from naomimic.outputs.naoqi import inertial_angles, parse_version, sensor_keys, torso_rotation  # noqa: E402
+from naomimic.outputs.naoqi import (INERTIAL_KEY, inertial_angles, parse_version, sensor_keys,  # noqa: E402
+                                    torso_rotation)
 from naomimic.outputs.naoqi_cli import read_source  # noqa: E402
 from naomimic.human.tracking import standing  # noqa: E402
 from naomimic.robot.description import load_robot  # noqa: E402
@@ -145,8 +146,10 @@ def test_wave_closed_loop_order_limits_rate(tmp_path):
     assert summary["ended"] == "end of input" and summary["frames"] > 100
 
 
-def test_one_leg_closed_loop_keeps_balance(tmp_path):
-    with standin(tmp_path, "--simulate") as (url, log_path, _):
+@pytest.mark.parametrize("sensors", ["ideal", "noisy"])
+def test_one_leg_closed_loop_keeps_balance(tmp_path, sensors):
+    """On one leg through NAOqi, with MuJoCo's exact sensors and with a NAO's (`sim.sensors.NOISY`)."""
+    with standin(tmp_path, "--simulate", "--sensors", sensors) as (url, log_path, _):
         rc, out, err = finish(cli(url, "builtin:one_leg_left", *record_arg(tmp_path)))
         assert rc == 0, err
         assert not ask(url, "fallen")
@@ -299,6 +302,30 @@ def test_a_diverged_simulation_stops_the_stand_in(capsys, monkeypatch, tmp_path)
     assert stop.is_set()
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("stand-in: the simulation diverged") and err[0].endswith("stopping")
+
+
+def test_the_simulated_body_serves_what_its_sensors_read(tmp_path):
+    """With a sensor model, ALMemory's encoders take whole steps of 12 bits a turn and AngleX/AngleY
+    stray from the simulated torso's; without one, they are MuJoCo's."""
+    from naomimic.outputs.standin import Body
+    from naomimic.sim.sensors import ENCODER_RESOLUTION, IDEAL, NOISY
+
+    keys = sensor_keys(ROBOT.joint_names)
+    for model, exact in ((NOISY, False), (IDEAL, True)):
+        body = Body("v6", simulate=True, sensors=model)
+        for _ in range(5):
+            body.step()
+        angles = inertial_angles(body.sim.measure().torso)
+        served = [body.memory[INERTIAL_KEY.format(k)] for k in ("AngleX", "AngleY")]
+        steps = np.array([body.memory[k] for k in keys[:26]]) / ENCODER_RESOLUTION
+        assert np.allclose(steps, np.round(steps), atol=1e-6) != exact
+        assert np.allclose(served, angles, atol=1e-9) == exact
+
+
+def test_sensors_need_the_simulation():
+    proc = subprocess.run([sys.executable, "-m", "naomimic.outputs.standin", "--port", "0", "--sensors", "noisy"],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "--sensors needs --simulate" in proc.stderr
 
 
 def test_sensor_keys_and_versions():

@@ -1,6 +1,6 @@
 """A stand-in NAO that speaks the real protocol: a libqi service process on 127.0.0.1.
 
-    python -m naomimic.outputs.standin --port PORT [--simulate] [--log CALLS.jsonl] [--version v6]
+    python -m naomimic.outputs.standin --port PORT [--simulate [--sensors noisy]] [--log CALLS.jsonl] [--version v6]
 
 It listens on tcp://127.0.0.1:PORT (``--port 0``: a free port; the first stdout line is
 ``ready tcp://127.0.0.1:PORT``) and registers ALMotion, ALMemory and ALRobotPosture with the methods
@@ -22,7 +22,9 @@ The body (this module's model of NAOqi, not NAOqi's code):
 - with ``--simulate`` the references drive `Simulation` (MuJoCo) in real time and ALMemory serves its
   encoders, AngleX/AngleY from the torso orientation, gyro, accelerometer and FSRs in kg; a fall (the
   simulator's own judge) raises ``ALMotion/RobotIsFalling``, sets the stiffness off and raises
-  ``robotHasFallen``, as the fall manager is documented to. Without it, the encoders read the
+  ``robotHasFallen``, as the fall manager is documented to; ``--sensors noisy`` serves those readings
+  through `sim.sensors.NOISY` (the encoders' resolution, IMU, gyro and FSR noise, a tick's latency)
+  instead of MuJoCo's exact ones. Without it, the encoders read the
   references, the IMU level, and the FSRs share the robot's weight;
 - the whole-body balancer calls are recorded and acknowledged, not emulated;
 - Crouch and StandInit are approximations of NAOqi's postures (its library does not publish them).
@@ -45,6 +47,7 @@ import qi
 
 from ..errors import Diverged
 from ..robot.description import DEFAULT_VERSION, VERSIONS, load_robot
+from ..sim.sensors import IDEAL, MODELS, SensorModel
 from .naoqi import FSR_CORNERS, FSR_KEY, INERTIAL_KEY, JOINT_KEY, G, inertial_angles
 
 TICK = 0.01  # s: the servo reference update (the DCM's cycle)
@@ -91,7 +94,7 @@ def minimum_jerk(u: float) -> float:
 class Body:
     """The stand-in's servos and sensors; every method is thread-safe."""
 
-    def __init__(self, version: str, simulate: bool):
+    def __init__(self, version: str, simulate: bool, sensors: SensorModel = IDEAL):
         self.robot = load_robot(version)
         self.names = self.robot.joint_names
         self.lock = threading.RLock()
@@ -111,8 +114,8 @@ class Body:
         if simulate:
             from ..sim.simulation import Simulation
 
-            self.sim = Simulation(version)
-            self.sim.reset(self.reference)
+            self.sim = Simulation(version, sensors)
+            self.reading = self.sim.reset(self.reference)  # what the sensors say
             self.steps = max(1, round(TICK / self.sim.timestep))
             self.tick = self.steps * self.sim.timestep
         else:
@@ -175,14 +178,14 @@ class Body:
             self.reference = np.where(hold, self.reference, moved)
             self.history.append([now, *self.reference.tolist()])
             if self.sim is not None:
-                self.sim.step(self.reference, self.tick)
+                self.reading = self.sim.step(self.reference, self.tick)
                 if not self.fallen and self.sim.fallen():
                     self._fall()
                 self.lifted = max(self.lifted, float(np.ptp(self.sim.sole_heights())))
             self._sense()
 
     def _measured(self) -> np.ndarray:
-        return self.sim.measure().q if self.sim is not None else self.reference
+        return self.reading.q if self.sim is not None else self.reference
 
     def _fall(self) -> None:
         """What the fall manager is documented to do: events at start and end, stiffness off."""
@@ -195,7 +198,7 @@ class Body:
 
     def _sense(self) -> None:
         if self.sim is not None:
-            m = self.sim.measure()
+            m = self.reading
             q, (roll, pitch), gyro, accel, fsr = m.q, inertial_angles(m.torso), m.gyro, m.accel, m.fsr / G
         else:
             q, roll, pitch = self.reference, 0.0, 0.0
@@ -460,11 +463,15 @@ def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(prog="python -m naomimic.outputs.standin", description=__doc__.split("\n")[0])
     p.add_argument("--port", type=int, default=9559, help="TCP port on 127.0.0.1 (0: a free one)")
     p.add_argument("--simulate", action="store_true", help="drive the MuJoCo simulation in real time")
+    p.add_argument("--sensors", choices=MODELS, default="ideal",
+                   help="with --simulate: the simulated sensors' model (default ideal: MuJoCo's exact readings)")
     p.add_argument("--log", help="write every call as a JSON line to this file")
     p.add_argument("--version", choices=VERSIONS, default=DEFAULT_VERSION, help="NAO version (default v6)")
     args = p.parse_args(argv)
+    if args.sensors != "ideal" and not args.simulate:
+        p.error("--sensors needs --simulate (without it the stand-in has no physics to sense)")
     qi.logging.setLevel(qi.logging.ERROR)
-    body, record = Body(args.version, args.simulate), Recorder(args.log)
+    body, record = Body(args.version, args.simulate, MODELS[args.sensors]), Recorder(args.log)
     session = qi.Session()
     session.listenStandalone(f"tcp://{HOST}:{args.port}")
     services = [cls(body, record) for cls in (ALMotion, ALMemory, ALRobotPosture, StandIn)]
