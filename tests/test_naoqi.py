@@ -304,7 +304,7 @@ def test_a_diverged_simulation_stops_the_stand_in(capsys, monkeypatch, tmp_path)
     assert len(err) == 1 and err[0].startswith("stand-in: the simulation diverged") and err[0].endswith("stopping")
 
 
-def test_the_simulated_body_serves_what_its_sensors_read(tmp_path):
+def test_the_simulated_body_serves_what_its_sensors_read():
     """With a sensor model, ALMemory's encoders take whole steps of 12 bits a turn and AngleX/AngleY
     stray from the simulated torso's; without one, they are MuJoCo's."""
     from naomimic.outputs.standin import Body
