@@ -99,6 +99,28 @@ def test_the_fused_orientation_follows_a_turning_torso_and_averages_the_imus_noi
     assert Attitude(0.0)(noisy, np.zeros(3), dt) is noisy  # tau 0: the IMU's orientation as it is
 
 
+@pytest.mark.parametrize("dt", [0.01, 0.02])  # the simulator's loop, NAOqi's
+def test_the_pendulums_rate_carries_no_imu_noise(standing, dt):
+    """A robot standing still, its IMU's roll and pitch off by white noise (0.5 deg): the fused tilt
+    theta moves with the averaged noise, the capture point's rate term (capture - theta) does not; it
+    carried ~0.3-0.5 deg when the rate differentiated the fused orientation itself."""
+    from dataclasses import replace
+
+    from naomimic.balance.support import Support
+
+    m = Simulation().reset(standing)
+    balancer, random, theta, lead = AnkleStrategy(load_robot()), np.random.default_rng(3), [], []
+    for k in range(round(3.0 / dt)):
+        noisy = replace(m, torso=m.torso @ _rotation([*random.normal(0.0, math.radians(0.5), 2), 0.0]))
+        balancer.plan(Support.DOUBLE, noisy, dt if k else 0.0)
+        balancer.correct(m.q, dt)
+        if k * dt > 1.0:
+            theta.append(balancer.status.theta)
+            lead.append(balancer.status.capture - balancer.status.theta)
+    assert np.degrees(np.std(theta, axis=0)).min() > 0.05
+    assert np.degrees(np.std(lead, axis=0)).max() < 0.01
+
+
 def test_noisy_sensors_need_the_fused_orientation(shared_mocap):
     """With `NOISY` sensors the Bandai kick is imitated standing; with the IMU's orientation taken as it
     is, the noise on the capture point's rate tips the robot over."""

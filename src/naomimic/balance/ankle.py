@@ -47,7 +47,7 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, replace
 from typing import TYPE_CHECKING
 
 import numba
@@ -128,6 +128,11 @@ class BalanceGains:
         """The gains tuned for ``robot``'s version (nao.toml [balance], by `naomimic tune`)."""
         axes = ("double_pitch", "double_roll", "single_pitch", "single_roll")
         return cls(**{axis: AxisGains.of(robot.balance[axis]) for axis in axes})
+
+    def damped(self, factor: float) -> BalanceGains:
+        """These gains with every axis's torso damping d times ``factor``."""
+        return BalanceGains(**{f.name: replace(getattr(self, f.name), damping=factor * getattr(self, f.name).damping)
+                               for f in fields(self)})
 
 
 @dataclass(frozen=True)
@@ -225,6 +230,7 @@ class AnkleStrategy:
         from the person's support (``human``) and where their weight is (``weight``)."""
         torso = self.attitude(measurement.torso, measurement.gyro, dt)
         state = self.estimate(measurement.q, torso, measurement.fsr)
+        turned = self.estimate(measurement.q, self.attitude.propagated, measurement.fsr)  # the rate's end point
         self._gyro = measurement.gyro
         if self.stance_offset is None:  # the feet's placement at the start, within a safe stance, kept
             offset = torso.T @ (state.soles[0] - state.soles[1])
@@ -239,7 +245,7 @@ class AnkleStrategy:
         single = self.stance if self.phase == Phase.SINGLE else -1
         self._theta, reference, self._velocity, self._capture = _sense(
             state.com, state.soles, state.centres, state.heading, self.weight, self.side, single, self._theta,
-            self._velocity, dt)
+            self._velocity, dt, turned.com, turned.centres, turned.heading)
         self._rate = max(abs(float(self._velocity[0])), abs(float(self._velocity[1])))
         polygon = self.hull(state.corners[single] if single >= 0 else state.corners.reshape(-1, 2))
         inside = margin(polygon, state.com[:2])
@@ -357,15 +363,21 @@ def _damp(out, legs, loaded, pitch_damping, roll_damping, gyro, before, after, p
 
 
 @numba.njit(cache=True)
-def _sense(com, soles, centres, heading, weight, side, single, last, velocity, dt):
+def _sense(com, soles, centres, heading, weight, side, single, last, velocity, dt, turned_com, turned_centres,
+           turned_heading):
     """(theta, reference, theta rate, capture point tilt), each (2,), for the state's ``com``, ``soles``
-    and sole ``centres`` (see `_pendulum`), from the ``last`` tick's theta (NaN: none) and ``velocity``,
-    the rate filtered over `RATE_FILTER`; the capture point theta + rate / omega with omega = sqrt(g / h)
-    of the CoM's height h above the lower sole (the LIPM point over which the CoM would come to rest)."""
+    and sole ``centres`` (see `_pendulum`), from the ``last`` tick's theta (NaN: none) and ``velocity``;
+    the capture point theta + rate / omega with omega = sqrt(g / h) of the CoM's height h above the
+    lower sole (the LIPM point over which the CoM would come to rest). The rate differentiates the tilt
+    of the ``turned`` state (these encoders, the last orientation turned by the gyro: `Attitude.propagated`)
+    against ``last``: the joints' motion and the gyro's, without the orientation's correction towards the
+    IMU, whose noise the finite difference would amplify (/ dt). It is low-passed over `RATE_FILTER`,
+    discretised exactly (gain 1 - exp(-dt / tau)): the same filter at 50 Hz (NAOqi) as at 100 Hz."""
     theta, reference = _pendulum(com, soles, centres, heading, weight, side, single)
     rate = velocity.copy()
     if not np.isnan(last[0]) and dt > 0:
-        rate += min(1.0, dt / RATE_FILTER) * ((theta - last) / dt - rate)
+        turned, _ = _pendulum(turned_com, soles, turned_centres, turned_heading, weight, side, single)
+        rate += (1.0 - np.exp(-dt / RATE_FILTER)) * ((turned - last) / dt - rate)
     h = max(com[2] - min(soles[0, 2], soles[1, 2]), 0.05)
     return theta, reference, rate, theta + rate / np.sqrt(GRAVITY / h)
 
