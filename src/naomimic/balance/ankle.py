@@ -230,7 +230,7 @@ class AnkleStrategy:
         from the person's support (``human``) and where their weight is (``weight``)."""
         torso = self.attitude(measurement.torso, measurement.gyro, dt)
         state = self.estimate(measurement.q, torso, measurement.fsr)
-        turned = self.estimate(measurement.q, self.attitude.propagated, measurement.fsr)  # the rate's end point
+        turned = self.estimate.turned(self.attitude.propagated)  # the rate's end point (see `_sense`)
         self._gyro = measurement.gyro
         if self.stance_offset is None:  # the feet's placement at the start, within a safe stance, kept
             offset = torso.T @ (state.soles[0] - state.soles[1])
@@ -245,7 +245,7 @@ class AnkleStrategy:
         single = self.stance if self.phase == Phase.SINGLE else -1
         self._theta, reference, self._velocity, self._capture = _sense(
             state.com, state.soles, state.centres, state.heading, self.weight, self.side, single, self._theta,
-            self._velocity, dt, turned.com, turned.centres, turned.heading)
+            self._velocity, dt, *turned)
         self._rate = max(abs(float(self._velocity[0])), abs(float(self._velocity[1])))
         polygon = self.hull(state.corners[single] if single >= 0 else state.corners.reshape(-1, 2))
         inside = margin(polygon, state.com[:2])

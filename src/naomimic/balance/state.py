@@ -39,7 +39,9 @@ class BodyState:
 
 
 class Estimator:
-    """``estimator(q, torso_rotation, fsr)`` -> `BodyState`, for one robot's kinematics."""
+    """``estimator(q, torso_rotation, fsr)`` -> `BodyState`, for one robot's kinematics;
+    ``estimator.turned(rotation)`` the same encoders' CoM, sole centres and heading under another
+    torso rotation (no second forward kinematics)."""
 
     def __init__(self, kin: Kinematics):
         robot = kin.robot
@@ -49,21 +51,24 @@ class Estimator:
         self.corners = np.array([np.column_stack([robot.sole_corners(s), np.full(4, -h)]) for s in "LR"])
         self.origin = np.array([0.0, 0.0, -h])  # the sole frame's origin, under the ankle
         self.weight = robot.total_mass * 9.81
+        self._frames = np.empty((0, 4, 4))  # the link frames of the last call's encoders
 
     def __call__(self, q: np.ndarray, torso: np.ndarray, fsr: np.ndarray) -> BodyState:
-        kin = self.kin
-        com, soles, corners, centres = _measure(np.ascontiguousarray(q, dtype=float)[None], kin.chain,
-                                                np.ascontiguousarray(torso, dtype=float), kin.coms, kin.masses,
-                                                self.feet, self.corners, self.origin)
+        self._frames = link_frames(np.ascontiguousarray(q, dtype=float)[None], *self.kin.chain)[0]
+        com, soles, corners, centres = self._ground(torso)
         forces = fsr.tolist()
         load = (sum(forces[:4]) / self.weight, sum(forces[4:]) / self.weight)
         return BodyState(com, soles, corners, centres, math.atan2(torso[1, 0], torso[0, 0]), load)
 
+    def turned(self, torso: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+        """(com (3,), centres (2, 2), heading) of the last call's encoders under the rotation ``torso``."""
+        com, _, _, centres = self._ground(torso)
+        return com, centres, math.atan2(torso[1, 0], torso[0, 0])
 
-@numba.njit(cache=True)
-def _measure(q, chain, torso, coms, masses, feet, corners, origin):
-    """`ground` of the link frames of ``q`` (1, 26)."""
-    return ground(link_frames(q, *chain)[0], torso, coms, masses, feet, corners, origin)
+    def _ground(self, torso: np.ndarray):
+        kin = self.kin
+        return ground(self._frames, np.ascontiguousarray(torso, dtype=float), kin.coms, kin.masses, self.feet,
+                      self.corners, self.origin)
 
 
 @numba.njit(cache=True)
