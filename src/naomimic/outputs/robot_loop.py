@@ -48,7 +48,7 @@ SETTLE_HOLD = 3.0  # s at most to hold it until the balancer is back in double s
 # motors ~40-60 ms later instead of ~15 (50 Hz; each command is planned at ALMotion's next 20 ms cycle,
 # whose phase the client does not know, and interpolated over the one after). The torso damping, a rate
 # feedback, loses its phase margin there: through the stand-in with a NAO's sensors (`sim.sensors.NOISY`)
-# the one-leg stance swung at 2.5-3 Hz in 5 of 16 runs with the tuned damping, in none of 9 with half.
+# the one-leg stance swung at 2.5-3 Hz in 5 of 11 runs with the tuned damping, in none of 9 with half.
 ROBOT_DAMPING = 0.5  # of the tuned torso damping
 
 
