@@ -1,6 +1,7 @@
 """The simulator's imperfect sensors, and the balancer's torso orientation fused with the gyro."""
 
 import math
+from dataclasses import replace
 
 import mujoco
 import numpy as np
@@ -9,6 +10,7 @@ import pytest
 from naomimic.balance.ankle import AnkleStrategy
 from naomimic.balance.attitude import Attitude
 from naomimic.balance.contact import place_feet
+from naomimic.balance.support import Support
 from naomimic.human.mapping import mapping
 from naomimic.robot.description import load_robot
 from naomimic.robot.ik import solver
@@ -104,10 +106,6 @@ def test_the_pendulums_rate_carries_no_imu_noise(standing, dt):
     """A robot standing still, its IMU's roll and pitch off by white noise (0.5 deg): the fused tilt
     theta moves with the averaged noise, the capture point's rate term (capture - theta) does not; it
     carried ~0.3-0.5 deg when the rate differentiated the fused orientation itself."""
-    from dataclasses import replace
-
-    from naomimic.balance.support import Support
-
     m = Simulation().reset(standing)
     balancer, random, theta, lead = AnkleStrategy(load_robot()), np.random.default_rng(3), [], []
     for k in range(round(3.0 / dt)):

@@ -208,8 +208,8 @@ class _Loop:
         self.robot, self.period, self.balance, self.clock = robot, 1.0 / rate, balance, clock
         self.interrupt, self.on_tick = interrupt, on_tick
         self.ticker = Ticker(rate, clock)
-        gains = BalanceGains.of(robot.robot).damped(ROBOT_DAMPING)
-        self.balancer = AnkleStrategy(robot.robot, gains) if balance == "ankle" else None
+        self.balancer = (AnkleStrategy(robot.robot, BalanceGains.of(robot.robot).damped(ROBOT_DAMPING))
+                         if balance == "ankle" else None)
         self.retargeter = Retargeter(robot.version, balancer=self.balancer, safety=False)
         self.safety = SafetyLayer(robot.robot)
         self.support, self.detector = Support.DOUBLE, SupportDetector()

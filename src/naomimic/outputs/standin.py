@@ -24,8 +24,8 @@ The body (this module's model of NAOqi, not NAOqi's code):
   simulator's own judge) raises ``ALMotion/RobotIsFalling``, sets the stiffness off and raises
   ``robotHasFallen``, as the fall manager is documented to; ``--sensors noisy`` serves those readings
   through `sim.sensors.NOISY` (the encoders' resolution, IMU, gyro and FSR noise, a tick's latency)
-  instead of MuJoCo's exact ones. Without it, the encoders read the
-  references, the IMU level, and the FSRs share the robot's weight;
+  instead of MuJoCo's exact ones. Without ``--simulate``, the encoders read the references, the IMU
+  level, and the FSRs share the robot's weight;
 - the whole-body balancer calls are recorded and acknowledged, not emulated;
 - Crouch and StandInit are approximations of NAOqi's postures (its library does not publish them).
 """
