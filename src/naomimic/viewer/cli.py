@@ -82,9 +82,9 @@ class Session:
             index = write_report(self.report, self.recording, result, self.skeleton, summary)
             print(f"report: {index}", file=sys.stderr)
         if self.viewer is not None:
-            self.viewer.done()
-            print(f"viewer: {self.viewer.url} (Ctrl-C to stop)", file=sys.stderr)
-            try:
+            try:  # from here on a Ctrl-C, however early, closes the viewer
+                self.viewer.done()
+                print(f"viewer: {self.viewer.url} (Ctrl-C to stop)", file=sys.stderr)
                 while True:
                     time.sleep(1.0)
             except KeyboardInterrupt:
