@@ -57,9 +57,12 @@ def standin(tmp_path: Path, *flags: str):
             proc.wait(10)
 
 
-def cli(url: str, source: str, *args: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "naomimic.outputs.naoqi_cli", "--source", source, "--robot", url,
-                             *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+def cli(url: str, source: str, *args: str, sigint_ignored: bool = False) -> subprocess.Popen:
+    """``naomimic run``; ``sigint_ignored``: started as a shell starts a background job, SIGINT ignored."""
+    command = [sys.executable, "-m", "naomimic.outputs.naoqi_cli", "--source", source, "--robot", url, *args]
+    if sigint_ignored:
+        command = ["sh", "-c", 'trap "" INT; exec "$@"', "sh", *command]
+    return subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
 def record_arg(tmp_path: Path) -> tuple[str, str]:
@@ -182,9 +185,12 @@ def test_the_viewer_follows_every_command_sent(tmp_path):
     assert min(t.margin for t in ticks) > 0.0 and all(t.feet == (True, True) for t in ticks)
 
 
-def test_run_view_serves_the_page_then_stops_on_ctrl_c(tmp_path):
+@pytest.mark.parametrize("sigint_ignored", [False, True])
+def test_run_view_serves_the_page_then_stops_on_ctrl_c(tmp_path, sigint_ignored):
+    """Also when started with SIGINT ignored, as a shell starts a background job: the replay used to
+    ignore the Ctrl-C and play on (this test hung whenever make test itself ran in the background)."""
     with standin(tmp_path, "--simulate") as (url, _, _):
-        proc = cli(url, "builtin:wave", "--view", "--port", "0")
+        proc = cli(url, "builtin:wave", "--view", "--port", "0", sigint_ignored=sigint_ignored)
         lines = []
         for line in proc.stderr:
             lines.append(line)

@@ -16,7 +16,10 @@ cycle with ``session.recorder.measured(time, measurement, command, human, status
 from __future__ import annotations
 
 import argparse
+import contextlib
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -32,6 +35,20 @@ if TYPE_CHECKING:
     from ..sim.simulation import Simulation
 
 HOST, PORT = "127.0.0.1", 8080
+
+
+@contextlib.contextmanager
+def _ctrl_c():
+    """Within it, SIGINT raises KeyboardInterrupt even in a process started with SIGINT ignored (as a
+    shell starts a background job, and whatever it starts): the replay ends on Ctrl-C or ``kill -INT``,
+    as the robot's loop does (`outputs.robot_loop`)."""
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler) if main else None
+    try:
+        yield
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
 
 
 class Session:
@@ -82,15 +99,16 @@ class Session:
             index = write_report(self.report, self.recording, result, self.skeleton, summary)
             print(f"report: {index}", file=sys.stderr)
         if self.viewer is not None:
-            try:  # from here on a Ctrl-C, however early, closes the viewer
-                self.viewer.done()
-                print(f"viewer: {self.viewer.url} (Ctrl-C to stop)", file=sys.stderr)
-                while True:
-                    time.sleep(1.0)
-            except KeyboardInterrupt:
-                pass
-            finally:
-                self.viewer.close()
+            with _ctrl_c():
+                try:  # from here on a Ctrl-C, however early, closes the viewer
+                    self.viewer.done()
+                    print(f"viewer: {self.viewer.url} (Ctrl-C to stop)", file=sys.stderr)
+                    while True:
+                        time.sleep(1.0)
+                except KeyboardInterrupt:
+                    pass
+                finally:
+                    self.viewer.close()
 
 
 def _server_args(parser: argparse.ArgumentParser) -> None:
