@@ -156,7 +156,7 @@ class StepExperiment:
 
     def __init__(self, phase: str = "double", version: str = DEFAULT_VERSION, settle: float = 4.0,
                  loop: str = "simulator", gains: BalanceGains | None = None):
-        self.phase, self.version, self.settle = phase, version, settle
+        self.phase, self.version, self.settle, self.loop = phase, version, settle, loop
         self.wanted, self.axis = PHASES[phase]
         self.rate = LOOPS[loop].rate
         self.frame = _stance_pose(phase)
