@@ -310,6 +310,25 @@ def test_a_diverged_simulation_stops_the_stand_in(capsys, monkeypatch, tmp_path)
     assert len(err) == 1 and err[0].startswith("stand-in: the simulation diverged") and err[0].endswith("stopping")
 
 
+def test_the_simulated_body_keeps_real_time_through_a_stall():
+    """Ticks held up (here by the body's lock, taken for 100 ms as a busy host would starve the ticker)
+    are caught up: the physics stays on the wall clock, so a motion played in real time cannot outrun it."""
+    from naomimic.outputs.standin import Body
+
+    body = Body("v6", simulate=True)
+    stop = threading.Event()
+    ticker = threading.Thread(target=body.run, args=(stop,))
+    start, physics = time.perf_counter(), body.sim.data.time
+    ticker.start()
+    time.sleep(0.3)
+    with body.lock:
+        time.sleep(0.1)
+    time.sleep(0.3)
+    stop.set()
+    ticker.join()
+    assert abs((body.sim.data.time - physics) - (time.perf_counter() - start)) < 0.04
+
+
 def test_the_simulated_body_serves_what_its_sensors_read():
     """With a sensor model, ALMemory's encoders take whole steps of 12 bits a turn and AngleX/AngleY
     stray from the simulated torso's; without one, they are MuJoCo's."""
@@ -319,8 +338,8 @@ def test_the_simulated_body_serves_what_its_sensors_read():
     keys = sensor_keys(ROBOT.joint_names)
     for model, exact in ((NOISY, False), (IDEAL, True)):
         body = Body("v6", simulate=True, sensors=model)
-        for _ in range(5):
-            body.step()
+        for k in range(5):
+            body.step(k * body.tick)
         angles = inertial_angles(body.sim.measure().torso)
         served = [body.memory[INERTIAL_KEY.format(k)] for k in ("AngleX", "AngleY")]
         steps = np.array([body.memory[k] for k in keys[:26]]) / ENCODER_RESOLUTION

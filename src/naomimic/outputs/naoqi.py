@@ -30,8 +30,8 @@ What comes from Aldebaran's documentation (NAOqi 2.x, "doc." below) and what is 
   robot goes; calls then raise ``RuntimeError`` ("Socket is not connected") and posted ones
   (``_async=True``) return a future in error; numpy scalars are not accepted (``tolist()`` first).
 
-The streaming call: one ``setAngles("Body", angles, 1.0)`` per cycle for all 26 joints, posted without
-waiting for its reply, at a fixed rate (50 Hz: ALMotion's cycle), with targets that the safety layer
+The streaming call: one ``setAngles("Body", angles, 1.0)`` per cycle for all 26 joints, posted (the
+next one waits for its reply: one in flight), at a fixed rate (50 Hz: ALMotion's cycle), with targets that the safety layer
 has already limited in speed and acceleration. ``fractionMaxSpeed`` = `STREAM_FRACTION` (1.0) never
 cuts a step short: each target is at most 0.8 x the maximum speed x one period away, so ALMotion
 reaches it within its cycle instead of re-planning, every call, a move it cannot finish (the stutter
@@ -62,6 +62,7 @@ from ..robot.limits import within_limits
 from ..sim.simulation import Measurement
 
 STREAM_FRACTION = 1.0  # setAngles' fractionMaxSpeed while streaming (see the module docstring)
+ACK_TIMEOUT = 1.0  # s: a command not taken by then means the robot is lost
 POSTURE_SPEED = 0.4  # fraction of the maximum speed for ALRobotPosture moves
 G = 9.81  # m/s^2: FSR kg -> N
 FALL_LEAN = math.radians(45.0)  # CoM lean over the lower sole beyond which the robot has fallen
@@ -234,14 +235,19 @@ class NaoqiRobot:
 
     def send(self, q: np.ndarray) -> None:
         """All joints to ``q`` (rad, NAOqi order, already through the safety layer): one ``setAngles``
-        for "Body" (getBodyNames order, checked), posted; the previous post's error is raised here. A
-        command outside the joint or coupled ranges is refused (`ValueError`): the last guard."""
+        for "Body" (getBodyNames order, checked), posted once the previous post has returned, so that at
+        most one is in flight: commands reach ALMotion in their order (a multi-threaded service may run
+        two posted calls out of order) and never queue up behind a slow link. The previous post's error
+        is raised here. A command outside the joint or coupled ranges is refused (`ValueError`): the
+        last guard."""
         if not within_limits(q, self.robot):
             raise ValueError("refusing a command outside NAO's joint ranges: it did not pass the safety layer")
-        pending = self._pending
-        if pending is not None and pending.isFinished() and pending.hasError():
-            self._pending = None
-            self._raise(pending.error())
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            if pending.wait(int(ACK_TIMEOUT * 1000)) == self.qi.FutureState.Running:
+                raise RobotLost(f"the robot at {self.url} did not take a command within {ACK_TIMEOUT:g} s")
+            if pending.hasError():
+                self._raise(pending.error())
         self._pending = self.motion.setAngles("Body", q.tolist(), self.fraction, _async=True)
         if self._lost.is_set():
             self._raise("the session was disconnected")
@@ -282,7 +288,7 @@ class NaoqiRobot:
         (ALRobotPosture, balanced and blocking), and only then ``rest()`` (stiffness off). After a fall
         the robot is not moved: the fall manager has it, and only the stiffness is set off."""
         if self._pending is not None:
-            self._pending.wait(1000)
+            self._pending.wait(int(ACK_TIMEOUT * 1000))
         if self.balance == "naoqi":
             self._call(self.motion, "wbEnable", False)
         if self.fall_reason is None:

@@ -19,7 +19,8 @@ The body (this module's model of NAOqi, not NAOqi's code):
   minimum-jerk profile (zero speed at both ends) and block their caller;
 - a joint moves only while its stiffness is above 0 (``wakeUp``, ``setStiffnesses``; ``rest`` ends at 0);
   without it, its servo holds (the simulated NAO has no joint friction to rest on);
-- with ``--simulate`` the references drive `Simulation` (MuJoCo) in real time and ALMemory serves its
+- with ``--simulate`` the references drive `Simulation` (MuJoCo) in real time (late ticks are caught
+  up, as a robot's physics does not wait for a busy host) and ALMemory serves its
   encoders, AngleX/AngleY from the torso orientation, gyro, accelerometer and FSRs in kg; a fall (the
   simulator's own judge) raises ``ALMotion/RobotIsFalling``, sets the stiffness off and raises
   ``robotHasFallen``, as the fall manager is documented to; ``--sensors noisy`` serves those readings
@@ -53,6 +54,7 @@ from .naoqi import FSR_CORNERS, FSR_KEY, INERTIAL_KEY, JOINT_KEY, G, inertial_an
 TICK = 0.01  # s: the servo reference update (the DCM's cycle)
 CYCLE = 0.02  # s: ALMotion's cycle (documented: 50 Hz)
 HISTORY = 6000  # ticks of servo references kept for ``StandIn.references()``
+BACKLOG = 0.25  # s: late ticks are caught up to keep real time, unless the physics is more behind than this
 HOST = "127.0.0.1"
 _ARMS = {"ShoulderPitch": 1.40, "ShoulderRoll": 0.30, "ElbowYaw": -1.39, "ElbowRoll": -1.00, "WristYaw": 0.0,
          "Hand": 0.25}
@@ -153,14 +155,14 @@ class Body:
             distance = np.abs(np.asarray(goals) - self.reference[joints])
         return max(0.2, float(np.max(1.875 * distance / (fraction * self.robot.max_velocity[joints]))))
 
-    def step(self) -> None:
-        """One tick: references forward, then the physics (when simulated) and the sensors.
+    def step(self, now: float) -> None:
+        """The tick due at ``now`` (perf_counter s): references forward, then the physics (when
+        simulated) and the sensors.
 
         Reactive targets are planned once per ALMotion cycle: the new intention moves towards the
         latest target by at most fraction x maximum speed x 20 ms; between intentions the DCM
         interpolates linearly, so a target is followed one cycle late. Timed moves follow their profile.
         """
-        now = time.perf_counter()
         with self.lock:
             hold = self.stiffness <= 0
             self.target[hold] = self.previous[hold] = self.intention[hold] = self.reference[hold]
@@ -215,18 +217,26 @@ class Body:
             subscriber.signal(value)
 
     def run(self, stop: threading.Event) -> None:
-        """Tick in real time until ``stop``; a late tick is not caught up. A diverged simulation stops the
-        stand-in, with one line on stderr: its clients then lose the robot, as they would a crashed NAOqi."""
-        next_tick = time.perf_counter()
+        """Tick in real time until ``stop``. Ticks are due every ``tick`` s, and late ones are caught up at
+        once, so that the physics keeps the wall clock's time as a robot's does even when this process is
+        starved of CPU (a clip played in real time would otherwise run faster than the physics); a backlog
+        over `BACKLOG` is dropped, with one line on stderr. A diverged simulation stops the stand-in, with
+        one line on stderr: its clients then lose the robot, as they would a crashed NAOqi."""
+        due = time.perf_counter()
         while not stop.is_set():
             try:
-                self.step()
+                self.step(due)
             except Diverged as e:
                 print(f"stand-in: {e}; stopping", file=sys.stderr, flush=True)
                 stop.set()
                 return
-            next_tick = max(next_tick + self.tick, time.perf_counter())
-            time.sleep(max(0.0, next_tick - time.perf_counter()))
+            due += self.tick
+            behind = time.perf_counter() - due
+            if behind > BACKLOG:
+                print(f"stand-in: the physics fell {behind:.2f} s behind real time (a busy host); skipped",
+                      file=sys.stderr, flush=True)
+                due += behind
+            time.sleep(max(0.0, due - time.perf_counter()))
 
 
 class Recorder:
