@@ -5,7 +5,9 @@
 Table 1: the step-response experiment (`naomimic step-response`) per phase, closed and open loop,
 against the seed's settling times (2.4 s double, 0.75 s single pitch, 2.7 s single roll); then the
 pushes the tuning also weighs (`StepExperiment.push`): a 0.1 s push on the torso, each way along the axis,
-that moves the capture point 80 % of the way to the support polygon's edge, closed and open loop.
+that moves the capture point 80 % of the way to the support polygon's edge, closed and open loop. Then
+the same on `naomimic run`'s loop through NAOqi (50 Hz, the readings 60 ms late), with the gains tuned
+for the simulator's loop and with those tuned for this one.
 Table 2: every clip of ../shared/mocap (all formats naomimic reads) and the built-in motion in the
 simulator, balance on and off: falls, the GCoM margin, time in single support (person vs robot, and the
 robot's before the balancer released the swing foot), direction similarity and the realtime factor
@@ -17,6 +19,8 @@ Table 4: the same clips, balance on, with the sensors a real robot has instead o
 (`naomimic.sim.sensors`: encoder resolution, latency, IMU and FSR noise, each alone and all together),
 the balancer's torso orientation fused with the gyro (`balance.attitude`) against the IMU's orientation
 taken as it is (the estimator before it).
+Table 5: the same clips on `naomimic run`'s loop through NAOqi (50 Hz, the readings 60 ms late), with
+exact sensors and a NAO's, on the gains tuned for the simulator's loop and on those tuned for this one.
 """
 
 from __future__ import annotations
@@ -34,7 +38,7 @@ import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from naomimic.balance.ankle import AnkleStrategy  # noqa: E402
+from naomimic.balance.ankle import AnkleStrategy, BalanceGains  # noqa: E402
 from naomimic.balance.attitude import Attitude  # noqa: E402
 from naomimic.errors import InputError  # noqa: E402
 from naomimic.human.skeleton import INDEX, JOINTS, Skeleton, other_side  # noqa: E402
@@ -48,6 +52,7 @@ from naomimic.sources.builtin import builtin_motion  # noqa: E402
 
 SEED = {"double": 2.4, "single-pitch": 0.75, "single-roll": 2.7}
 TARGET = {"double": 0.5, "single-pitch": 0.3, "single-roll": 0.5}
+GAINS = {"simulator": "the simulator loop's", "naoqi": "the NAOqi loop's"}  # nao.toml [balance.LOOP]
 
 
 def step_tables(tilt: float) -> list[str]:
@@ -72,6 +77,23 @@ def step_tables(tilt: float) -> list[str]:
             impulse = abs(experiment.impulses[side])
             pushes.append(f"| {phase} | {'-+'[side]}{axis} | {impulse:.2f} | {' | '.join(cells)} |")
     return steps + [""] + pushes
+
+
+def robot_loop_table(tilt: float) -> list[str]:
+    """The step response and the pushes on `naomimic run`'s loop through NAOqi (50 Hz, the readings 60 ms
+    late), with the gains tuned for the simulator's loop and with those tuned for this one."""
+    rows = ["| phase | gains | settling (s) | overshoot | push -: peak (deg) | push +: peak (deg) |",
+            "|---|---|---|---|---|---|"]
+    for phase in SEED:
+        experiment = StepExperiment(phase, loop="naoqi")
+        for loop in ("simulator", "naoqi"):
+            gains = BalanceGains.of(experiment.sim.robot, loop)
+            r = experiment.run(gains, tilt)
+            step = ["fell", "-"] if r.fell else [f"{r.settling_time:.2f}", f"{100 * r.overshoot:.0f} %"]
+            pushes = (experiment.push(gains, side) for side in (0, 1))
+            peaks = ["fell" if p.fell else f"{math.degrees(p.peak):.1f}" for p in pushes]
+            rows.append(f"| {phase} | {GAINS[loop]} | {' | '.join(step + peaks)} |")
+    return rows
 
 
 def clips(mocap: Path):
@@ -168,6 +190,27 @@ def sensor_table(mocap: Path) -> list[str]:
     return rows
 
 
+def robot_loop_clips(mocap: Path) -> list[str]:
+    """Every clip on `naomimic run`'s loop through NAOqi, with exact sensors and a NAO's, on the gains tuned
+    for the simulator's loop and on those tuned for this one: up (the robot's time in single support) or
+    the fall."""
+    conditions = [(sensors, loop) for sensors in ("exact", "a NAO's") for loop in ("simulator", "naoqi")]
+    rows = ["| clip | " + " | ".join(f"{sensors} sensors, {GAINS[loop]} gains" for sensors, loop in conditions) + " |",
+            "|---|" + "---|" * len(conditions)]
+    falls = [0] * len(conditions)
+    for name, skeleton in clips(mocap):
+        cells = []
+        for k, (sensors, loop) in enumerate(conditions):
+            balancer = AnkleStrategy(load_robot(), BalanceGains.of(load_robot(), loop))
+            s = simulate(skeleton, sensors=NOISY if sensors == "a NAO's" else SensorModel(), balancer=balancer,
+                         loop="naoqi").summary()
+            falls[k] += s["fell"]
+            cells.append(f"fell at {s['fall_time_s']} s" if s["fell"] else f"up, {s['single_support_s_robot']:.2f} s")
+        rows.append(f"| {name} | {' | '.join(cells)} |")
+    rows.append("| falls | " + " | ".join(map(str, falls)) + " |")
+    return rows
+
+
 def physics_line(chunks: int = 20, steps: int = 200) -> str:
     """The realtime factor of MuJoCo alone on the standing robot: median over ``chunks`` of ``steps``."""
     import mujoco
@@ -197,6 +240,8 @@ def main() -> None:
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}\n")
     print("\n".join(step_tables(args.tilt)))
     print()
+    print("\n".join(robot_loop_table(args.tilt)))
+    print()
     print("\n".join(fall_table(args.mocap)))
     print()
     print(physics_line())
@@ -204,6 +249,8 @@ def main() -> None:
     print("\n".join(stress_table(args.mocap)))
     print()
     print("\n".join(sensor_table(args.mocap)))
+    print()
+    print("\n".join(robot_loop_clips(args.mocap)))
 
 
 if __name__ == "__main__":

@@ -8,7 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from naomimic.balance.ankle import AxisGains, Phase
+from naomimic.balance.ankle import AxisGains, BalanceGains, Phase
 from naomimic.balance.pid import Gains
 from naomimic.balance.tuning import evaluate
 from naomimic.human.skeleton import Skeleton
@@ -156,6 +156,31 @@ def test_the_torso_damping_settles_a_one_leg_sway_faster():
     assert not damped.fell and not undamped.fell
     assert damped.settling_time < 0.6 * undamped.settling_time and damped.overshoot < 0.5 * undamped.overshoot
     assert abs(damped.final - undamped.final) < np.radians(0.3)  # a rate term: no new steady state
+
+
+@pytest.mark.parametrize("phase", ["double", "single-pitch"])
+def test_the_robot_loop_has_gains_of_its_own(phase):
+    """On `naomimic run`'s loop through NAOqi (50 Hz, the readings 60 ms late) the gains tuned for the
+    simulator's loop swing, or a push tips the robot, where the gains tuned for this loop settle."""
+    experiment = StepExperiment(phase, loop="naoqi")
+    assert experiment.rate == 50.0 and experiment.sim.sensors.model.latency == 3
+    own = [experiment.run()] + [experiment.push(side=side) for side in (0, 1)]
+    simulators = BalanceGains.of(experiment.sim.robot, "simulator")
+    borrowed = [experiment.run(simulators)] + [experiment.push(simulators, side) for side in (0, 1)]
+    assert not any(r.fell for r in own)
+    assert own[0].settling_time < 1.5 and own[0].overshoot < 0.25
+    assert any(r.fell for r in borrowed) or borrowed[0].overshoot > 0.5
+
+
+def test_the_robot_loop_is_simulated_at_its_rate_and_stands_on_one_leg():
+    """`simulate --loop naoqi`: 50 Hz ticks, the readings 60 ms late, the gains tuned for it; with a NAO's
+    sensors the one-leg stand is still imitated."""
+    from naomimic.sim.sensors import NOISY
+
+    result = simulate(builtin_motion(segments=("one_leg_left",)), sensors=NOISY, loop="naoqi")
+    summary = result.summary()
+    assert result.rate == 50.0 and np.allclose(np.diff(result.times), 0.02)
+    assert not result.fell and summary["single_support_s_robot"] > 0.5 * summary["single_support_s_human"] > 0.5
 
 
 def test_a_walk_is_imitated_standing_and_the_reference_never_jumps(shared_mocap):

@@ -47,7 +47,7 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING
 
 import numba
@@ -124,15 +124,10 @@ class BalanceGains:
     single_roll: AxisGains
 
     @classmethod
-    def of(cls, robot: Robot) -> BalanceGains:
-        """The gains tuned for ``robot``'s version (nao.toml [balance], by `naomimic tune`)."""
-        axes = ("double_pitch", "double_roll", "single_pitch", "single_roll")
-        return cls(**{axis: AxisGains.of(robot.balance[axis]) for axis in axes})
-
-    def damped(self, factor: float) -> BalanceGains:
-        """These gains with every axis's torso damping d times ``factor``."""
-        return BalanceGains(**{f.name: replace(getattr(self, f.name), damping=factor * getattr(self, f.name).damping)
-                               for f in fields(self)})
+    def of(cls, robot: Robot, loop: str = "simulator") -> BalanceGains:
+        """The gains tuned for ``robot``'s version on ``loop`` ("simulator" or "naoqi", the control loops
+        of `sim.loop.LOOPS`; nao.toml [balance.LOOP], by `naomimic tune`)."""
+        return cls(**{f.name: AxisGains.of(robot.balance[loop][f.name]) for f in fields(cls)})
 
 
 @dataclass(frozen=True)

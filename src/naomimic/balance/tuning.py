@@ -19,11 +19,14 @@
    Ziegler-Nichols gains come out too aggressive for this plant (a position servo in the loop, with its
    own overshoot), hence the grid.
 Each axis is tuned on its own experiment (`sim.step_response`): double support pitch and roll,
-single support pitch and roll, the other axes on their stored gains. Every candidate's responses start
-from the robot settled with that candidate's gains (the integrals its own), so the cost the tuner
-minimises is the one a later run of the experiment measures, whatever gains were stored for the tuned
-axis. (They still choose the start where no period is measured, so a re-tune can move the gains a
-little.) `naomimic tune` runs it and prints the table to store in nao.toml.
+single support pitch and roll, the other axes on the stored gains (those tuned before it in the same
+run on their new ones). Every candidate's responses start from the robot settled with that candidate's
+gains (the integrals its own), so the cost the tuner minimises is the one a later run of the experiment
+measures, whatever gains were stored for the tuned axis. (They still choose the start where no period
+is measured, so a re-tune can move the gains a little.) The gains are tuned per control loop
+(`sim.loop.LOOPS`): the simulator's own and `naomimic run`'s through NAOqi, where the readings reach the
+motors 60 ms late and gains tuned without that delay swing. `naomimic tune` runs it and prints the
+table to store in nao.toml.
 """
 
 from __future__ import annotations
@@ -35,7 +38,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from ..sim.step_response import StepExperiment, Unsettled
-from .ankle import AxisGains
+from .ankle import AxisGains, BalanceGains
 from .pid import Gains
 
 FIELDS = {"double": "double_pitch", "double-roll": "double_roll", "single-pitch": "single_pitch",
@@ -138,9 +141,11 @@ def refine(experiment, field: str, start: AxisGains, evaluations: int = 40) -> t
     return (final, float(result.fun)) if result.fun < tried[best] else (best, tried[best])
 
 
-def tune(phase: str, version: str = "v6", evaluations: int = 40) -> dict:
-    """Both steps for one experiment ``phase``; a record of what was measured and chosen."""
-    experiment = StepExperiment(phase, version)
+def tune(phase: str, version: str = "v6", evaluations: int = 40, loop: str = "simulator",
+         gains: BalanceGains | None = None) -> dict:
+    """Both steps for one experiment ``phase`` on ``loop``, the other axes on ``gains`` (default: those
+    stored for the loop); a record of what was measured and chosen."""
+    experiment = StepExperiment(phase, version, loop=loop, gains=gains)
     field = FIELDS[phase]
     ku, tu = ultimate_gain(experiment, field)
     start = ziegler_nichols(ku, tu) if math.isfinite(ku) and tu > 0 else getattr(experiment.gains, field)

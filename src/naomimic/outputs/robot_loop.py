@@ -44,12 +44,6 @@ APPROACH_TIMEOUT = 10.0  # s
 CONVERGED = 0.01  # rad: the approach is done when every joint is this close and at rest
 SETTLE_BLEND = 2.0  # s to blend the last frame into the standing pose
 SETTLE_HOLD = 3.0  # s at most to hold it until the balancer is back in double support
-# The robot's loop is slower than the simulator's, on which the gains were tuned: a reading reaches the
-# motors ~40-60 ms later instead of ~15 (50 Hz; each command is planned at ALMotion's next 20 ms cycle,
-# whose phase the client does not know, and interpolated over the one after). The torso damping, a rate
-# feedback, loses its phase margin there: through the stand-in with a NAO's sensors (`sim.sensors.NOISY`)
-# the one-leg stance swung at 2.5-3 Hz in 5 of 11 runs with the tuned damping, in none of 9 with half.
-ROBOT_DAMPING = 0.5  # of the tuned torso damping
 
 
 class Fell(Exception):
@@ -208,7 +202,8 @@ class _Loop:
         self.robot, self.period, self.balance, self.clock = robot, 1.0 / rate, balance, clock
         self.interrupt, self.on_tick = interrupt, on_tick
         self.ticker = Ticker(rate, clock)
-        self.balancer = (AnkleStrategy(robot.robot, BalanceGains.of(robot.robot).damped(ROBOT_DAMPING))
+        # the gains tuned for this loop: slower than the simulator's, and later (sim.loop.LOOPS)
+        self.balancer = (AnkleStrategy(robot.robot, BalanceGains.of(robot.robot, "naoqi"))
                          if balance == "ankle" else None)
         self.retargeter = Retargeter(robot.version, balancer=self.balancer, safety=False)
         self.safety = SafetyLayer(robot.robot)

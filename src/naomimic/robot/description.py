@@ -59,7 +59,7 @@ class Robot:
     left_ankle_roll_table: np.ndarray  # rows [LAnklePitch, LAnkleRoll min, max] (rad)
     imu: dict[str, np.ndarray]
     servo: dict[str, float]  # stiffness (N m/rad), damping (N m s/rad), armature (kg m^2), friction, torque (N m)
-    balance: dict[str, tuple[float, float, float, float]]  # tuned gains (kp, ki, kd, damping) per balance axis
+    balance: dict[str, dict[str, tuple[float, float, float, float]]]  # per control loop and axis: (kp, ki, kd, d)
 
     @functools.cached_property
     def joint_names(self) -> tuple[str, ...]:
@@ -144,5 +144,6 @@ def load_robot(version: str = DEFAULT_VERSION) -> Robot:
         left_ankle_roll_table=np.array(limits["left_ankle_roll"]),
         imu={k: np.array(v) for k, v in facts["imu"].items()},
         servo={k: float(v) for k, v in facts["servo"].items()},
-        balance={k: tuple(float(x) for x in v) for k, v in _versioned(facts["balance"], version).items()},
+        balance={loop: {k: tuple(float(x) for x in v) for k, v in _versioned(tuned, version).items()}
+                 for loop, tuned in facts["balance"].items()},
     )

@@ -6,11 +6,15 @@ import argparse
 import json
 import math
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 from ..errors import InputError
 
 STEP_PHASES = ("double", "single-pitch", "single-roll")
+LOOP_NAMES = ("simulator", "naoqi")  # sim.loop.LOOPS's, named here for a light parser
+LOOP_HELP = ("the control loop: the simulator's (default: 100 Hz) or naomimic run's through NAOqi (50 Hz, the"
+             " readings 60 ms late)")
 
 
 def _write_json(path: Path | None, data) -> None:
@@ -23,15 +27,15 @@ def _write_json(path: Path | None, data) -> None:
 def cmd_simulate(args: argparse.Namespace) -> int:
     from ..cli import read_source
     from ..viewer.cli import Session
-    from .loop import simulate
+    from .loop import LOOPS, simulate
     from .sensors import MODELS
 
     skeleton = read_source(args)
-    session = Session.from_args(args, skeleton)
+    session = Session.from_args(args, skeleton, LOOPS[args.loop].rate)
     result = simulate(skeleton, args.robot, balance=not args.no_balance, sensors=MODELS[args.sensors],
-                      on_tick=session.on_tick)
+                      on_tick=session.on_tick, loop=args.loop)
     summary = {"source": skeleton.source, "robot": args.robot, "balance": not args.no_balance,
-               "sensors": args.sensors} | result.summary()
+               "sensors": args.sensors, "loop": args.loop} | result.summary()
     print(json.dumps(summary, indent=2))
     _write_json(args.json, summary)
     if args.video is not None:
@@ -79,7 +83,7 @@ def cmd_step_response(args: argparse.Namespace) -> int:
 
     if not 0 < args.tilt_deg <= 15:
         raise InputError("--tilt-deg", f"must be in (0, 15] degrees, got {args.tilt_deg}")
-    experiment = StepExperiment(args.phase, args.robot)
+    experiment = StepExperiment(args.phase, args.robot, loop=args.loop)
     responses = [experiment.run(tilt_deg=args.tilt_deg, closed_loop=closed) for closed in (True, False)]
     pushes = [experiment.push(side=side) for side in (0, 1)] if args.push else []
     summary = [r.summary() for r in responses + pushes]
@@ -92,13 +96,21 @@ def cmd_step_response(args: argparse.Namespace) -> int:
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
+    from ..balance.ankle import BalanceGains
     from ..balance.tuning import DECIMALS, tune
+    from ..robot.description import load_robot
 
     def row(g) -> str:  # nao.toml's [kp, ki, kd, d]
         return "[" + ", ".join(f"{v:.{DECIMALS}f}" for v in (g.pid.kp, g.pid.ki, g.pid.kd, g.damping)) + "]"
 
+    # each axis tuned with those before it at their new gains; a loop with no stored gains starts from
+    # the simulator's
+    robot = load_robot(args.robot)
+    gains = BalanceGains.of(robot, args.loop if args.loop in robot.balance else "simulator")
+    print(f"[balance.{args.loop}.{args.robot}]")
     for phase in args.phase or ("double", "double-roll", "single-pitch", "single-roll"):
-        r = tune(phase, args.robot, args.evaluations)
+        r = tune(phase, args.robot, args.evaluations, args.loop, gains)
+        gains = replace(gains, **{r["field"]: r["gains"]})
         print(f"# {phase}: Ku {r['ku']:.3f}, Tu {r['tu']:.3f} s, Ziegler-Nichols {row(r['zn'])} (cost {r['zn_cost']:.3f})"
               f" -> cost {r['cost']:.3f}")
         print(f"{r['field']} = {row(r['gains'])}", flush=True)
@@ -128,6 +140,7 @@ def register(sub, parents: dict) -> None:
     s.add_argument("--sensors", choices=("ideal", "noisy"), default="ideal",
                    help="the controller's readings: exact (default), or with a NAO's encoder resolution, IMU and FSR"
                         " noise and a tick of latency (naomimic/sim/sensors.py)")
+    s.add_argument("--loop", choices=LOOP_NAMES, default="simulator", help=LOOP_HELP + ", with its gains")
     s.add_argument("--json", type=Path, help="write the summary to OUT.json")
     s.add_argument("--video", type=Path, help="write an MP4 of the robot beside the person to OUT.mp4")
     add_view_report_args(s)
@@ -140,6 +153,7 @@ def register(sub, parents: dict) -> None:
     r.add_argument("--push", action="store_true",
                    help="also push the torso each way (the tuning's push: the capture point 80 %% of the way to the"
                         " support polygon's edge), feedback on")
+    r.add_argument("--loop", choices=LOOP_NAMES, default="simulator", help=LOOP_HELP)
     r.add_argument("--json", type=Path, help="write the results to OUT.json")
     r.add_argument("--plot", type=Path, help="plot the responses to OUT.png")
     r.set_defaults(run=cmd_step_response)
@@ -148,6 +162,7 @@ def register(sub, parents: dict) -> None:
                        help="tune the balance gains, PID and torso damping (Ziegler-Nichols, then optimisation)")
     t.add_argument("--phase", action="append", choices=("double", "double-roll", "single-pitch", "single-roll"))
     t.add_argument("--evaluations", type=int, default=40, help="simulations per axis for Nelder-Mead")
+    t.add_argument("--loop", choices=LOOP_NAMES, default="simulator", help=LOOP_HELP)
     t.set_defaults(run=cmd_tune)
 
     d = sub.add_parser("demo", parents=[parents["robot"]], help="the built-in motion in the simulator, with a report")

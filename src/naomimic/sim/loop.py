@@ -3,18 +3,19 @@
 The skeleton is resampled to the control rate (100 Hz, NAO's DCM cycle on V4/V5); each tick, the
 `Retargeter` turns the person's frame and the robot's measurement (encoders, IMU, FSR: nothing
 else) into a safe command, and the physics runs until the next tick. A fall ends the run: it is a
-result, not an error.
+result, not an error. The loop can also run as `naomimic run`'s does through NAOqi (`LOOPS`): slower,
+the readings later, the balancer on the gains tuned for it.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..balance.ankle import BALANCED_SMOOTHING, AnkleStrategy, BalanceStatus, Phase
+from ..balance.ankle import BALANCED_SMOOTHING, AnkleStrategy, BalanceGains, BalanceStatus, Phase
 from ..balance.contact import place_feet
 from ..balance.support import Support, detect_support
 from ..human.filters import OneEuro, filter_track
@@ -31,10 +32,28 @@ CONTROL_RATE = 100.0  # Hz
 OFF_FLOOR = 0.005  # m: a sole higher than this above the floor is off it
 
 
+@dataclass(frozen=True)
+class Loop:
+    """A control loop: its rate (Hz) and how many of its ticks a reading is late when the command
+    computed from it reaches the servos."""
+
+    rate: float
+    latency: int
+
+
+# The simulator's own loop, and `naomimic run`'s through NAOqi: 50 Hz, a reading reaching the motors
+# 40-60 ms later (ALMotion plans each command at its next 20 ms cycle, whose phase the client does not
+# know, and interpolates over the one after; traced through the stand-in, outputs/standin.py): the worst
+# case, 3 ticks. Each has its own balance gains (nao.toml [balance.LOOP]).
+LOOPS = {"simulator": Loop(CONTROL_RATE, 0), "naoqi": Loop(50.0, 3)}
+
+
 @dataclass
 class SimulationResult:
-    """Per tick (N,): times, commands, encoder readings, sole heights (ground truth), balance status."""
+    """Per tick (N,) of a loop at ``rate`` (Hz): times, commands, encoder readings, sole heights (ground
+    truth), balance status."""
 
+    rate: float
     times: np.ndarray
     command: np.ndarray  # (N, 26)
     measured: np.ndarray  # (N, 26)
@@ -59,7 +78,7 @@ class SimulationResult:
         return self.robot_single_support() & held
 
     def summary(self) -> dict:
-        dt = 1.0 / CONTROL_RATE
+        dt = 1.0 / self.rate
         margins = [s.margin for s in self.status if s is not None]
         duration = float(self.times[-1] - self.times[0] + dt) if len(self.times) else 0.0
         return {
@@ -97,19 +116,22 @@ def start(sim: Simulation, retargeter: Retargeter, frame: np.ndarray):
 
 def simulate(skeleton: Skeleton, version: str = DEFAULT_VERSION, *, balance: bool = True,
              smoothing: OneEuro | None = None, sensors: SensorModel = IDEAL, balancer: AnkleStrategy | None = None,
-             on_tick: Callable[[Simulation, BalanceStatus | None], None] | None = None
+             on_tick: Callable[[Simulation, BalanceStatus | None], None] | None = None, loop: str = "simulator"
              ) -> SimulationResult:
     """Imitate ``skeleton`` with the simulated NAO; ``balance=False`` runs without the ankle strategy.
     ``smoothing`` defaults to `BALANCED_SMOOTHING` with balance and to the One Euro defaults without;
     ``sensors``: what the controller's readings get wrong (exact by default); ``balancer``: one of
-    your own (default: `AnkleStrategy` with the robot's tuned gains)."""
+    your own (default: `AnkleStrategy` with the robot's gains tuned for ``loop``); ``loop``: the control
+    loop's rate and latency (`LOOPS`; the readings as late as the larger of its latency and the sensors',
+    which stand for the same delay, a DCM cycle)."""
+    timing = LOOPS[loop]
     smoothing = smoothing or (BALANCED_SMOOTHING if balance else OneEuro())
-    clip = resample(skeleton, CONTROL_RATE)
-    sim = Simulation(version, sensors)
-    balancer = (balancer or AnkleStrategy(sim.robot)) if balance else None
+    clip = resample(skeleton, timing.rate)
+    sim = Simulation(version, replace(sensors, latency=max(sensors.latency, timing.latency)))
+    balancer = (balancer or AnkleStrategy(sim.robot, BalanceGains.of(sim.robot, loop))) if balance else None
     retargeter = Retargeter(version, smoothing=smoothing, balancer=balancer)
     m = start(sim, retargeter, clip.positions[0])
-    dt = 1.0 / CONTROL_RATE
+    dt = 1.0 / timing.rate
     n = len(clip)
     command, measured, soles, status = np.zeros((n, 26)), np.zeros((n, 26)), np.zeros((n, 2)), []
     fall_time = None
@@ -131,6 +153,6 @@ def simulate(skeleton: Skeleton, version: str = DEFAULT_VERSION, *, balance: boo
     directions = mapping(version).batch(positions[:end])[2]
     trajectory = Trajectory(clip.times[:end], command[:end], np.zeros((end, 12, 3)), directions, version,
                             skeleton.source, sim.robot.joint_names)
-    return SimulationResult(clip.times[:end], command[:end], measured[:end], soles[:end],
+    return SimulationResult(timing.rate, clip.times[:end], command[:end], measured[:end], soles[:end],
                             detect_support(positions[:end]), status, trajectory, fall_time is not None,
                             fall_time, wall)

@@ -4,8 +4,8 @@ The robot stands, in double support or on its left foot (reached through the bal
 shift), holding one posture. The pendulum is tilted by ``tilt`` (an ankle offset on the tested axis,
 held for ``hold`` s with the feedback output frozen, so it stays tilted) and released: from then on
 the measured tilt theta(t) of the CoM from the reference is recorded, with the feedback running
-(closed loop) or still frozen (open loop: only the position servos pull the ankle back). Reported, on theta relative to its
-final value theta_f and its initial deviation d0 = theta(0) - theta_f:
+(closed loop) or still frozen (open loop: only the position servos pull the ankle back). Reported, on
+theta relative to its final value theta_f and its initial deviation d0 = theta(0) - theta_f:
     settling time: the last time |theta - theta_f| > 2 % |d0|;
     overshoot: the largest excursion past theta_f against the initial deviation, / |d0|;
     steady-state error: theta_f (the reference is 0).
@@ -17,6 +17,8 @@ height; r and h of the robot's starting stance, so every set of gains gets the s
 robot can take without a step only if the feedback is stiff enough. Reported:
 the peak excursion of theta from its final value and the recovery time, the last time it lies more
 than `RECOVERY_BAND` of that peak away.
+Both run on one of two control loops (`LOOPS`): the simulator's own, or `naomimic run`'s through
+NAOqi, slower and with later readings.
 """
 
 from __future__ import annotations
@@ -33,7 +35,8 @@ from ..balance.ankle import AnkleStrategy, BalanceGains, Phase
 from ..pipeline import Retargeter
 from ..robot.description import DEFAULT_VERSION
 from ..sources.builtin import builtin_motion, timeline
-from .loop import CONTROL_RATE, start
+from .loop import LOOPS, start
+from .sensors import SensorModel
 from .simulation import Simulation
 
 PHASES = {"double": (Phase.DOUBLE, 0), "double-roll": (Phase.DOUBLE, 1), "single-pitch": (Phase.SINGLE, 0),
@@ -54,13 +57,15 @@ def _last_outside(times: np.ndarray, deviation: np.ndarray, band: float) -> floa
 
 
 class _Recorded:
-    """A response's theta (rad) recorded each tick: its final value, the mean of its last 0.5 s."""
+    """A response's theta (rad) recorded each tick at ``times`` (s): its final value, the mean of its
+    last 0.5 s."""
 
+    times: np.ndarray
     theta: np.ndarray
 
     @property
     def final(self) -> float:
-        return float(np.mean(self.theta[-int(0.5 * CONTROL_RATE):]))
+        return float(np.mean(self.theta[self.times > self.times[-1] - 0.5 + 1e-9]))
 
 
 @dataclass(frozen=True)
@@ -149,12 +154,15 @@ class StepExperiment:
     one state: each set of gains settles on its own (its PIDs' integrals are its own), from the same
     start, and the last one's snapshot is kept for the responses that follow."""
 
-    def __init__(self, phase: str = "double", version: str = DEFAULT_VERSION, settle: float = 4.0):
+    def __init__(self, phase: str = "double", version: str = DEFAULT_VERSION, settle: float = 4.0,
+                 loop: str = "simulator", gains: BalanceGains | None = None):
         self.phase, self.version, self.settle = phase, version, settle
         self.wanted, self.axis = PHASES[phase]
+        self.rate = LOOPS[loop].rate
         self.frame = _stance_pose(phase)
-        self.sim = Simulation(version)
-        self.gains = BalanceGains.of(self.sim.robot)  # the robot's tuned gains: `run`'s and `push`'s default
+        self.sim = Simulation(version, SensorModel(latency=LOOPS[loop].latency))
+        # `run`'s and `push`'s default: the gains given, else those tuned for the loop
+        self.gains = gains or BalanceGains.of(self.sim.robot, loop)
         self._size_pushes()
         self._settled = self._settle(self.gains)
 
@@ -192,7 +200,7 @@ class StepExperiment:
         return gains, (copy.deepcopy(retargeter), self.sim.save(), self.m, self.t)
 
     def _tick(self, sim: Simulation, retargeter: Retargeter) -> None:
-        dt = 1.0 / CONTROL_RATE
+        dt = 1.0 / self.rate
         self.t += dt
         self.m = sim.step(retargeter(self.t, self.frame, self.m), dt)
 
@@ -214,7 +222,7 @@ class StepExperiment:
         offset = np.zeros(2)
         offset[self.axis] = math.radians(tilt_deg)
         balancer.feedback, balancer.disturbance = False, offset
-        for _ in range(int(hold * CONTROL_RATE)):
+        for _ in range(round(hold * self.rate)):
             self._tick(sim, retargeter)
         balancer.disturbance = np.zeros(2)
         balancer.feedback = closed_loop
@@ -230,7 +238,7 @@ class StepExperiment:
         force = self.sim.data.xfrc_applied[self.sim.model.body("torso").id]
 
         def pushing(k: int) -> None:
-            force[:2] = impulse / PUSH_TIME * self.direction if k < round(PUSH_TIME * CONTROL_RATE) else 0.0
+            force[:2] = impulse / PUSH_TIME * self.direction if k < round(PUSH_TIME * self.rate) else 0.0
 
         recorded = self._record(retargeter, duration, pushing)
         force[:] = 0.0
@@ -241,11 +249,11 @@ class StepExperiment:
         """(times, theta of the tested axis, fell) over ``duration`` s of ticks, ``before(k)`` ahead of
         tick k; stops at a fall."""
         times, theta = [], []
-        for k in range(int(duration * CONTROL_RATE)):
+        for k in range(round(duration * self.rate)):
             if before is not None:
                 before(k)
             self._tick(self.sim, retargeter)
-            times.append(k / CONTROL_RATE)
+            times.append(k / self.rate)
             theta.append(retargeter.balancer.status.theta[self.axis])
             if self.sim.fallen():
                 return np.array(times), np.array(theta), True
@@ -253,6 +261,7 @@ class StepExperiment:
 
 
 def step_response(phase: str = "double", tilt_deg: float = 4.0, *, closed_loop: bool = True,
-                  version: str = DEFAULT_VERSION, gains: BalanceGains | None = None) -> StepResponse:
-    """Run the experiment once for ``phase`` ("double", "single-pitch", "single-roll")."""
-    return StepExperiment(phase, version).run(gains, tilt_deg, closed_loop)
+                  version: str = DEFAULT_VERSION, gains: BalanceGains | None = None,
+                  loop: str = "simulator") -> StepResponse:
+    """Run the experiment once for ``phase`` ("double", "single-pitch", "single-roll") on ``loop``."""
+    return StepExperiment(phase, version, loop=loop).run(gains, tilt_deg, closed_loop)

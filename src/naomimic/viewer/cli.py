@@ -55,11 +55,13 @@ class Session:
     """Recording, progress bar, live viewer (``view``) and report (``report``: a folder) of one run."""
 
     def __init__(self, skeleton: Skeleton | None, version: str = DEFAULT_VERSION, *, view: bool = False,
-                 host: str = HOST, port: int = PORT, report: Path | None = None, clocked: bool = True):
-        """``clocked``: the run ticks through the clip at the control rate (a simulation; the progress
-        bar counts to its end); False for a robot's loop, whose bar counts ticks (``skeleton``: None for a
-        live source)."""
-        from .live import Recorder, Recording  # here, not at the top: registering the commands stays light
+                 host: str = HOST, port: int = PORT, report: Path | None = None, clocked: bool = True,
+                 rate: float | None = None):
+        """``clocked``: the run ticks through the clip at ``rate`` (Hz, default the simulator's: a
+        simulation; the progress bar counts to its end); False for a robot's loop, whose bar counts ticks
+        (``skeleton``: None for a live source)."""
+        from ..sim.loop import CONTROL_RATE  # here, not at the top: registering the commands stays light
+        from .live import Recorder, Recording
 
         self.skeleton, self.report = skeleton, report
         self.recording = Recording(version, "live" if skeleton is None else skeleton.source)
@@ -69,15 +71,17 @@ class Session:
 
             self.viewer = Viewer(self.recording, host, port, verbose=False)
             print(f"viewer: {self.viewer.url}", file=sys.stderr)
-        self.recorder = Recorder(self.recording, skeleton, [self.viewer.follow] if self.viewer else ())
+        self.recorder = Recorder(self.recording, skeleton, [self.viewer.follow] if self.viewer else (),
+                                 rate=rate or CONTROL_RATE)
         total = len(self.recorder.clip) if clocked else None
         self.progress = self.recorder.progress = tqdm(total=total, desc="imitate", unit="tick", disable=None,
                                                       file=sys.stderr, leave=False)
 
     @classmethod
-    def from_args(cls, args: argparse.Namespace, skeleton: Skeleton) -> Session:
-        """The session that the options of `add_view_report_args` ask for."""
-        return cls(skeleton, args.robot, view=args.view, host=args.host, port=args.port, report=args.report)
+    def from_args(cls, args: argparse.Namespace, skeleton: Skeleton, rate: float | None = None) -> Session:
+        """The session that the options of `add_view_report_args` ask for, of a loop at ``rate``."""
+        return cls(skeleton, args.robot, view=args.view, host=args.host, port=args.port, report=args.report,
+                   rate=rate)
 
     def on_tick(self, sim: Simulation, status: BalanceStatus | None = None) -> None:
         """The simulation loop's ``on_tick``."""

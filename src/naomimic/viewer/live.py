@@ -185,15 +185,15 @@ class Recorder:
     ``progress`` (e.g. a tqdm bar) advances by one per tick.
 
     - ``recorder(sim[, status])`` is the simulation loop's ``on_tick``: with the person's ``skeleton`` (the
-      clip the loop plays), tick k shows its frame k at the control rate, as the loop does;
+      clip the loop plays), tick k shows its frame k at the loop's ``rate`` (Hz), as the loop does;
     - ``recorder.measured(time, m, command, human, status)`` serves a real robot's loop (no simulator);
     - ``recorder.record(...)`` takes the tick's numbers as they are (`Recording.add`).
     """
 
     def __init__(self, recording: Recording, skeleton: Skeleton | None = None,
-                 listeners: Iterable[Callable[[Tick], None]] = (), progress=None):
+                 listeners: Iterable[Callable[[Tick], None]] = (), progress=None, rate: float = CONTROL_RATE):
         self.recording, self.listeners, self.progress = recording, list(listeners), progress
-        self.clip = None if skeleton is None else resample(skeleton, CONTROL_RATE)
+        self.clip = None if skeleton is None else resample(skeleton, rate)
         self.detector = SupportDetector()
         self.estimator = Estimator(recording.kin)
 

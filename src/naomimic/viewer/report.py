@@ -22,7 +22,6 @@ from ..balance.ankle import Phase
 from ..balance.support import Support
 from ..human.skeleton import Skeleton
 from ..pipeline import retarget
-from ..sim.loop import CONTROL_RATE
 from .live import Recording
 from .video import write_video
 
@@ -172,8 +171,8 @@ def write_report(directory: str | Path, recording: Recording, result: Simulation
     plots = directory / "plots"
     summary = result.summary() if summary is None else summary
     person = None
-    if skeleton is not None:  # the loop's clock: the clip resampled at the control rate from its start
-        person = retarget(skeleton, recording.version, rate=CONTROL_RATE).q[: len(result.times)]
+    if skeleton is not None:  # the loop's clock: the clip resampled at its rate from its start
+        person = retarget(skeleton, recording.version, rate=result.rate).q[: len(result.times)]
     sections = {
         "Robot and person": write_video(recording, directory / "robot.mp4") if video else None,
         "Joint trajectories": plot_joints(plots / "joints.png", result, person),
