@@ -1,6 +1,7 @@
 """The closed loop on a robot: a live source -> `Retargeter` -> the robot, at a fixed rate.
 
 `run` drives any robot with the `NaoqiRobot` methods (start, measure, fallen, send, support, stop):
+0. the kernels are compiled (`compile_kernels`) before the robot is touched;
 1. start: stiffness on, standing; the safety layer starts from the measured posture;
 2. approach: the first frame's command is reached through a second, slow safety layer
    (`APPROACH_FRACTION` of the no-load speed), never a jump; the source's clock starts after it;
@@ -27,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..balance.ankle import AnkleStrategy, BalanceGains, BalanceStatus, Phase
+from ..balance.ankle import GRAVITY, AnkleStrategy, BalanceGains, BalanceStatus, Phase
 from ..balance.support import Support, SupportDetector
 from ..human.skeleton import Skeleton
 from ..human.tracking import standing
@@ -48,6 +49,18 @@ SETTLE_HOLD = 3.0  # s at most to hold it until the balancer is back in double s
 
 class Fell(Exception):
     """The robot fell; ``str(error)`` says how it was detected."""
+
+
+def compile_kernels(version: str, joints: np.ndarray) -> None:
+    """Two ticks of one frame (15, 3) through throwaway retargeters, plain and balanced on the readings
+    of a robot standing still: numba compiles the kernels now (about a minute on a first run; later, a
+    load from its disk cache), before the robot is woken, rather than while it waits for a command."""
+    plain = Retargeter(version)
+    balanced = Retargeter(version, balancer=AnkleStrategy(plain.robot))
+    weight = np.full(8, plain.robot.total_mass * GRAVITY / 8)
+    for t in (0.0, 0.02):  # the second takes the paths that need a first (speed limits, the kept hull)
+        q = plain(t, joints)
+        balanced(t, joints, Measurement(t, q, np.eye(3), np.zeros(3), np.array([0.0, 0.0, GRAVITY]), weight))
 
 
 def play(skeleton: Skeleton, speed: float = 1.0) -> Iterator[Frame]:
@@ -281,6 +294,7 @@ def run(source: Iterable[Frame], robot, *, rate: float = 50.0, balance: str = "a
     loop = _Loop(robot, rate, balance, clock, interrupt, on_tick)
     frames = Frames(iter(source), clock)
     first = frames.first()
+    compile_kernels(robot.version, first[1])
     with interrupt:
         try:
             loop.approach(robot.start(balance).q, first)
