@@ -36,10 +36,10 @@ has already limited in speed and acceleration. ``fractionMaxSpeed`` = `STREAM_FR
 cuts a step short: each target is at most 0.8 x the maximum speed x one period away, so ALMotion
 reaches it within its cycle instead of re-planning, every call, a move it cannot finish (the stutter
 and lag users report with small fast ``setAngles`` updates). Measured against the stand-in's ALMotion
-model (`bench/latency.py`, the wave): fraction 1.0 follows the commands ~20 ms late with 0.16 deg RMS
-error and no added roughness; fraction 0.5 lags ~46 ms with 1 deg error; ``angleInterpolation`` blocks
-its caller for the whole interpolation (33 ms for a 20 ms move), so it must be posted, and each post
-starts and ends at rest: 1.7x the commands' roughness. (The model is this project's reading of the
+model (`bench/latency.py`, the wave, one run): fraction 1.0 follows the commands ~32 ms late with 0.04 deg
+RMS error and no added roughness; fraction 0.5 lags ~44 ms with 1.1 deg error; ``angleInterpolation``
+blocks its caller for the whole interpolation (37 ms for a 20 ms move), so it must be posted, and each
+post starts and ends at rest: 2.8x the commands' roughness. (The model is this project's reading of the
 documentation, not NAOqi's code: confirm on a robot.)
 """
 
