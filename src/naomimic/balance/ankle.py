@@ -54,7 +54,7 @@ import numba
 import numpy as np
 
 from ..human.filters import OneEuro
-from ..robot.description import Robot
+from ..robot.description import GRAVITY, Robot
 from ..robot.ik import Solver, solve_frame
 from ..robot.kinematics import kinematics, link_frames, rotate, transform
 from .attitude import Attitude
@@ -81,7 +81,6 @@ SHIFT_TIME = 0.8  # s to move the reference from the centre of both soles to one
 SHIFT_MARGIN = 0.012  # m inside the stance sole's polygon before the swing foot may lift
 STILL = math.radians(5.0)  # rad/s: pendulum rate below which the robot counts as still
 RATE_FILTER = 0.03  # s, time constant of the tilt-rate filter
-GRAVITY = 9.81  # m/s^2
 STANCE_X = 0.02  # m: the feet's fore-aft offset is kept within this (the robot does not step)
 STANCE_Y = (0.09, 0.14)  # m: and their lateral distance within this (hip joints are 0.10 m apart)
 SWING_CLEARANCE = 0.01  # m: a released foot's lowest sole corner stays this far above the stance sole's plane

@@ -19,9 +19,9 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from ..robot.description import GRAVITY
 from ..robot.kinematics import Kinematics, link_frames
 
-GRAVITY = 9.81
 LEG = ("HipYawPitch", "HipRoll", "HipPitch", "KneePitch", "AnklePitch", "AnkleRoll")
 
 

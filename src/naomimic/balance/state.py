@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from ..robot.description import GRAVITY
 from ..robot.kinematics import Kinematics, link_frames, rotate, rotated_com, transform
 
 LOADED = 0.1  # share of the robot's weight above which a foot counts as on the ground
@@ -50,7 +51,7 @@ class Estimator:
         h = robot.sole_height
         self.corners = np.array([np.column_stack([robot.sole_corners(s), np.full(4, -h)]) for s in "LR"])
         self.origin = np.array([0.0, 0.0, -h])  # the sole frame's origin, under the ankle
-        self.weight = robot.total_mass * 9.81
+        self.weight = robot.total_mass * GRAVITY
         self._frames = np.empty((0, 4, 4))  # the link frames of the last call's encoders
 
     def __call__(self, q: np.ndarray, torso: np.ndarray, fsr: np.ndarray) -> BodyState:

@@ -56,7 +56,7 @@ import numpy as np
 from ..balance.state import Estimator
 from ..balance.support import Support
 from ..errors import InputError
-from ..robot.description import DEFAULT_VERSION, load_robot
+from ..robot.description import DEFAULT_VERSION, GRAVITY, load_robot
 from ..robot.kinematics import kinematics
 from ..robot.limits import within_limits
 from ..sim.simulation import Measurement
@@ -64,7 +64,6 @@ from ..sim.simulation import Measurement
 STREAM_FRACTION = 1.0  # setAngles' fractionMaxSpeed while streaming (see the module docstring)
 ACK_TIMEOUT = 1.0  # s: a command not taken by then means the robot is lost
 POSTURE_SPEED = 0.4  # fraction of the maximum speed for ALRobotPosture moves
-G = 9.81  # m/s^2: FSR kg -> N
 FALL_LEAN = math.radians(45.0)  # CoM lean over the lower sole beyond which the robot has fallen
 FALL_EVENTS = ("ALMotion/RobotIsFalling", "robotHasFallen")
 SIDES = {Support.LEFT: ("LLeg", "RLeg"), Support.RIGHT: ("RLeg", "LLeg")}  # stance, swing
@@ -230,7 +229,7 @@ class NaoqiRobot:
         values = np.asarray(self._call(self.memory, "getListData", self.keys), float)
         n = len(self.names)
         roll, pitch = values[n], values[n + 1]
-        gyro, accel, fsr = values[n + 2:n + 5], values[n + 5:n + 8], values[n + 8:n + 16] * G
+        gyro, accel, fsr = values[n + 2:n + 5], values[n + 5:n + 8], values[n + 8:n + 16] * GRAVITY
         return Measurement(time.perf_counter(), values[:n], torso_rotation(roll, pitch), gyro, accel, fsr)
 
     def send(self, q: np.ndarray) -> None:

@@ -28,11 +28,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..balance.ankle import GRAVITY, AnkleStrategy, BalanceGains, BalanceStatus, Phase
+from ..balance.ankle import AnkleStrategy, BalanceGains, BalanceStatus, Phase
 from ..balance.support import Support, SupportDetector
 from ..human.skeleton import Skeleton
 from ..human.tracking import standing
 from ..pipeline import Retargeter
+from ..robot.description import GRAVITY
 from ..safety import SafetyLayer
 from ..sim.simulation import Measurement
 from .naoqi import RobotLost

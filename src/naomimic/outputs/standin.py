@@ -47,9 +47,9 @@ import numpy as np
 import qi
 
 from ..errors import Diverged
-from ..robot.description import DEFAULT_VERSION, VERSIONS, load_robot
+from ..robot.description import DEFAULT_VERSION, GRAVITY, VERSIONS, load_robot
 from ..sim.sensors import IDEAL, MODELS, SensorModel
-from .naoqi import FSR_CORNERS, FSR_KEY, INERTIAL_KEY, JOINT_KEY, G, inertial_angles
+from .naoqi import FSR_CORNERS, FSR_KEY, INERTIAL_KEY, JOINT_KEY, inertial_angles
 
 TICK = 0.01  # s: the servo reference update (the DCM's cycle)
 CYCLE = 0.02  # s: ALMotion's cycle (documented: 50 Hz)
@@ -201,10 +201,10 @@ class Body:
     def _sense(self) -> None:
         if self.sim is not None:
             m = self.reading
-            q, (roll, pitch), gyro, accel, fsr = m.q, inertial_angles(m.torso), m.gyro, m.accel, m.fsr / G
+            q, (roll, pitch), gyro, accel, fsr = m.q, inertial_angles(m.torso), m.gyro, m.accel, m.fsr / GRAVITY
         else:
             q, roll, pitch = self.reference, 0.0, 0.0
-            gyro, accel, fsr = np.zeros(3), np.array([0.0, 0.0, G]), np.full(8, self.robot.total_mass / 8)
+            gyro, accel, fsr = np.zeros(3), np.array([0.0, 0.0, GRAVITY]), np.full(8, self.robot.total_mass / 8)
         values = dict(zip((JOINT_KEY.format(n) for n in self.names), q))
         values |= dict(zip((INERTIAL_KEY.format(k) for k in ("AngleX", "AngleY")), (roll, pitch)))
         values |= dict(zip((INERTIAL_KEY.format(f"Gyroscope{a}") for a in "XYZ"), gyro))

@@ -16,6 +16,7 @@ import numpy as np
 
 VERSIONS = ("v4", "v5", "v6")
 DEFAULT_VERSION = "v6"
+GRAVITY = 9.81  # m/s^2: standard gravity to 3 digits, MuJoCo's default and so the simulated world's
 
 
 @dataclass(frozen=True)

@@ -33,7 +33,7 @@ from scipy.spatial import ConvexHull
 
 from ..balance.ankle import AnkleStrategy, BalanceGains, Phase
 from ..pipeline import Retargeter
-from ..robot.description import DEFAULT_VERSION
+from ..robot.description import DEFAULT_VERSION, GRAVITY
 from ..sources.builtin import builtin_motion, timeline
 from .loop import LOOPS, start
 from .sensors import SensorModel
@@ -45,7 +45,6 @@ BAND = 0.02
 PUSH_SHARE = 0.8
 PUSH_TIME = 0.1  # s
 RECOVERY_BAND = 0.1
-GRAVITY = 9.81  # m/s^2
 
 
 def _last_outside(times: np.ndarray, deviation: np.ndarray, band: float) -> float:
