@@ -174,9 +174,10 @@ def test_the_viewer_follows_every_command_sent(tmp_path):
         try:
             robot.connect(url, 5.0)
             robot.check()
-            result = run(play(skeleton), robot, rate=RATE, on_tick=session.recorder.measured)
+            result = run(play(skeleton), robot, rate=RATE, on_tick=session.on_robot_tick)
         finally:
             robot.close()
+    session.finish()  # every queued tick recorded
     ticks = session.recording
     assert result.ended == "end of input" and len(ticks) == len(result.times)
     np.testing.assert_array_equal(ticks.times, result.times)

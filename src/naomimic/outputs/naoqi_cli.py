@@ -95,7 +95,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"naomimic: {info.model} {info.version} at {args.robot}: imitating {args.source} at {args.rate:g} Hz, "
               f"balance {args.balance} (Ctrl-C stops safely)", file=sys.stderr)
         result = run(live(args.source) if camera else play(skeleton), robot, rate=args.rate, balance=args.balance,
-                     on_tick=None if session is None else session.recorder.measured)
+                     on_tick=None if session is None else session.on_robot_tick)
     except RobotLost as e:
         print(f"naomimic: {e}", file=sys.stderr)
         result = None
