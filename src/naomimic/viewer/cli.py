@@ -97,9 +97,9 @@ class Session:
     def on_robot_tick(self, time: float, m: Measurement, command: np.ndarray, human: np.ndarray | None = None,
                       status: BalanceStatus | None = None) -> None:
         """A robot loop's ``on_tick`` (a session made with ``clocked=False``): the tick is only queued. The
-        session's thread records it (`Recorder.measured`: FK, support polygon, 1.2 ms median) and shows
-        it (the viewer's scene updates: 6 ms median, 24 ms p99, measured), so that this work never holds
-        up the control loop's next tick; `finish` waits until every tick is recorded."""
+        session's thread records it (`Recorder.measured`: FK, support polygon) and shows it, which took
+        1.2 ms median alone and 6 ms median, 24 ms p99 with the viewer's scene updates (measured), so that
+        this work never holds up the control loop's next tick; `finish` waits until all are recorded."""
         self._ticks.put((time, m, command, human, status))
 
     def _record_robot_ticks(self) -> None:
