@@ -339,8 +339,9 @@ def test_the_simulated_body_serves_what_its_sensors_read():
     keys = sensor_keys(ROBOT.joint_names)
     for model, exact in ((NOISY, False), (IDEAL, True)):
         body = Body("v6", simulate=True, sensors=model)
+        start = time.perf_counter()  # the ticks' due times are on the clock the body's moves use
         for k in range(5):
-            body.step(k * body.tick)
+            body.step(start + k * body.tick)
         angles = inertial_angles(body.sim.measure().torso)
         served = [body.memory[INERTIAL_KEY.format(k)] for k in ("AngleX", "AngleY")]
         steps = np.array([body.memory[k] for k in keys[:26]]) / ENCODER_RESOLUTION
