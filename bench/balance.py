@@ -14,7 +14,8 @@ robot's before the balancer released the swing foot), direction similarity and t
 (simulated s per wall-clock s, one core; the median of three timings of the same, deterministic run),
 with the physics alone as its baseline (MuJoCo stepping the standing robot, no controller).
 Table 3: the same clips as motions they are not, balance on: played 1.15 and 1.3 x faster, mirrored
-(left <-> right), and mirrored at both speeds, a stand-in for the other real clips acceptance runs.
+(left <-> right), and mirrored at both speeds, a stand-in for the other real clips acceptance runs; on
+the simulator's loop with exact sensors, with a NAO's, and on `naomimic run`'s loop through NAOqi.
 Table 4: the same clips, balance on, with the sensors a real robot has instead of MuJoCo's exact ones
 (`naomimic.sim.sensors`: encoder resolution, latency, IMU and FSR noise, each alone and all together),
 the balancer's torso orientation fused with the gyro (`balance.attitude`) against the IMU's orientation
@@ -139,8 +140,15 @@ def mirrored(skeleton: Skeleton) -> Skeleton:
 VARIANTS = ((False, 1.15), (False, 1.3), (True, 1.0), (True, 1.15), (True, 1.3))  # (mirrored, speed)
 
 
-def stress_table(mocap: Path) -> list[str]:
-    """Every clip as motions it is not (balance on): mirrored, faster, and both."""
+# (what, the controller's sensors, the control loop, on the gains tuned for it)
+STRESS = (("the simulator's loop, exact sensors", SensorModel(), "simulator"),
+          ("the simulator's loop, a NAO's sensors (--sensors noisy)", NOISY, "simulator"),
+          ("naomimic run's loop through NAOqi (--loop naoqi), exact sensors", SensorModel(), "naoqi"))
+
+
+def stress_table(mocap: Path, sensors: SensorModel = SensorModel(), loop: str = "simulator") -> list[str]:
+    """Every clip as motions it is not (balance on): mirrored, faster, and both, with ``sensors`` on
+    ``loop`` (and its gains)."""
     label = lambda mirror, speed: ", ".join(["mirrored"] * mirror + [f"{speed:g} x faster"] * (speed != 1.0))
     rows = ["| clip | " + " | ".join(label(*v) for v in VARIANTS) + " |", "|---" * (1 + len(VARIANTS)) + "|"]
     falls = 0
@@ -148,7 +156,8 @@ def stress_table(mocap: Path) -> list[str]:
         cells = []
         for mirror, speed in VARIANTS:
             variant = mirrored(skeleton) if mirror else skeleton
-            s = simulate(Skeleton(variant.times / speed, variant.positions, variant.source)).summary()
+            s = simulate(Skeleton(variant.times / speed, variant.positions, variant.source), sensors=sensors,
+                         loop=loop).summary()
             falls += s["fell"]
             support = f"{s['single_support_s_human']:.2f} / {s['single_support_s_robot']:.2f} s"
             cells.append(f"fell at {s['fall_time_s']} s" if s["fell"] else f"up, {support}")
@@ -246,8 +255,10 @@ def main() -> None:
     print()
     print(physics_line())
     print()
-    print("\n".join(stress_table(args.mocap)))
-    print()
+    for what, sensors, loop in STRESS:
+        print(f"The variants, {what}:\n")
+        print("\n".join(stress_table(args.mocap, sensors, loop)))
+        print()
     print("\n".join(sensor_table(args.mocap)))
     print()
     print("\n".join(robot_loop_clips(args.mocap)))

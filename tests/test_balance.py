@@ -244,3 +244,35 @@ def test_a_released_foot_never_comes_down_on_an_edge():
     balancer.set_phase(Phase.SINGLE, 0)
     balancer.weight, balancer.side = 1.0, 0
     assert clearance(balancer.solve(ik, targets, floor, None)) >= SWING_CLEARANCE - 1e-3
+
+
+def test_a_foot_that_carries_nothing_does_not_bound_the_ankle_corrections(standing):
+    """The robot leaning back on both feet, the right ankle's pitch 1 deg from its lower limit: while
+    the right foot carries weight, the pitch correction stops there (a planted leg must not leave its
+    range); once its FSRs read nothing, the left leg, which bears the weight, leans on (the right ankle
+    then stops at its limit in the safety layer). Bounded by the unloaded foot, the robot tipped
+    backwards out of a deep squat."""
+    import dataclasses
+
+    from naomimic.balance.ankle import AnkleStrategy, Phase
+
+    sim = Simulation()
+    m = sim.reset(standing)
+    for _ in range(50):
+        m = sim.step(standing, 0.01)
+    robot = sim.robot
+    ankle = robot.index("RAnklePitch")
+    q = standing.copy()
+    q[ankle] = robot.lower[ankle] + math.radians(1.0)
+    back = math.radians(8.0)  # the torso's reading pitched back: the CoM behind the soles
+    tilted = np.array([[math.cos(back), 0, -math.sin(back)], [0, 1, 0], [math.sin(back), 0, math.cos(back)]]) @ m.torso
+    corrections = []
+    for right in (1.0, 0.0):  # the right foot's share of what its FSRs read
+        reading = dataclasses.replace(m, torso=tilted, fsr=m.fsr * np.repeat([1.0, right], 4))
+        balancer = AnkleStrategy(robot)
+        balancer.plan(Support.DOUBLE, reading, 0.0)
+        assert balancer.phase == Phase.DOUBLE and balancer.status is None
+        balancer.correct(q, 0.01)
+        corrections.append(math.degrees(balancer.status.correction[0]))
+    assert corrections[0] == pytest.approx(-1.0, abs=1e-6)  # b < 0 lowers the ankles' pitch: moves the CoM ahead
+    assert corrections[1] < -3.0

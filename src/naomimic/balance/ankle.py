@@ -85,7 +85,7 @@ STANCE_X = 0.02  # m: the feet's fore-aft offset is kept within this (the robot 
 STANCE_Y = (0.09, 0.14)  # m: and their lateral distance within this (hip joints are 0.10 m apart)
 SWING_CLEARANCE = 0.01  # m: a released foot's lowest sole corner stays this far above the stance sole's plane
 LIFT_TOLERANCE = 0.001  # m: a change of the swing ankle's raise that takes one more IK solve
-UNLOADED = 0.3  # share of the weight on the swing foot's FSRs below which it may lift
+UNLOADED = 0.3  # share of the weight on a foot's FSRs below which it may lift, and does not bound the corrections
 SHIFT_ITERATIONS = 3  # rounds of IK and feedforward per tick (each leaves ~1/4 of the shift's change)
 LEANING = ("AnklePitch", "HipPitch", "AnkleRoll", "HipRoll")  # the joints a correction moves, per leg
 BOTH, LEFT_ONLY, RIGHT_ONLY = np.array([True, True]), np.array([True, False]), np.array([False, True])
@@ -174,6 +174,7 @@ class AnkleStrategy:
         self._capture = np.zeros(2)  # the capture point's tilt (rad): the PIDs' input
         self._lifting = False  # whether the person stands on the stance foot (see _advance)
         self._gyro = np.zeros(3)  # the torso's angular rate (rad/s, torso axes), from the IMU
+        self._bearing = BOTH  # the feet carrying at least `UNLOADED` of the weight (FSRs), see `correct`
         self._posed = ((-1, np.eye(3)), (-1, np.eye(3)))  # (stance sole, torso orientation) of the last 2 poses
         self._legs = np.array([[robot.index(s + j) for j in LEANING] for s in "LR"])  # (2, 4) `LEANING` joints
 
@@ -246,6 +247,7 @@ class AnkleStrategy:
         stance = margin(state.corners[self.stance], state.com[:2]) if self.stance >= 0 else inside
         self._advance(human, weight, state, stance)
         self._report = (state.com[:2], reference, polygon, inside)
+        self._bearing = np.array(state.load) >= UNLOADED
 
     def solve(self, solver: Solver, targets: np.ndarray, floor: np.ndarray, previous: np.ndarray | None) -> np.ndarray:
         """The IK (26,) of ``targets`` (12, 3), the torso leaning at most `MAX_TILT` (`upright`), with the
@@ -272,12 +274,18 @@ class AnkleStrategy:
         return (LEFT_ONLY, RIGHT_ONLY)[self.stance]
 
     def correct(self, q: np.ndarray, dt: float) -> np.ndarray:
-        """The IK's joint vector with the feedback's ankle corrections on the loaded legs."""
+        """The IK's joint vector with the feedback's ankle corrections on the loaded legs. Their ranges
+        bound the corrections, but not those of a planted leg whose foot carries less than `UNLOADED` of
+        the weight (while another carries more): its joints stop at their limits (the safety layer's
+        clipping) and the leg that bears the weight leans on. Bounded by the ankle pitch of a foot that
+        carried nothing, the pitch correction stopped at 6 deg while the robot tipped backwards out of a
+        deep squat (CMU 131_01 mirrored, 1.15 x faster)."""
         loaded = self.loaded()
         # b = -pid(theta_x): CoM ahead (theta_x > 0) -> b > 0 (ankles up); a = pid(theta_y): CoM left -> a < 0
         if self.feedback:
-            pitch_lo, pitch_hi, roll_lo, roll_hi = _room(q, self._legs, loaded, self.robot.lower, self.robot.upper,
-                                                         LIMIT)
+            bounding = loaded & self._bearing
+            pitch_lo, pitch_hi, roll_lo, roll_hi = _room(q, self._legs, bounding if bounding.any() else loaded,
+                                                         self.robot.lower, self.robot.upper, LIMIT)
             capture_x, capture_y = self._capture.tolist()
             self._held = (-self.pitch(0.0, capture_x, dt, (-pitch_hi, -pitch_lo)),
                           self.roll(0.0, capture_y, dt, (roll_lo, roll_hi)))
@@ -304,15 +312,15 @@ class AnkleStrategy:
 
 
 @numba.njit(cache=True)
-def _room(q, legs, loaded, lower, upper, limit):
+def _room(q, legs, bounding, lower, upper, limit):
     """(pitch lo, hi, roll lo, hi): the ranges of the corrections b and a within +-``limit`` that keep the
-    ``loaded`` legs' ankles, and for roll their hips, within their ranges (``legs`` (2, 4) the `LEANING`
+    ``bounding`` legs' ankles, and for roll their hips, within their ranges (``legs`` (2, 4) the `LEANING`
     joints). The roll limits of the two hips differ (mirrored), so a clipped hip would break the legs'
     parallelogram and lift a foot; both HipPitch ranges are equal, and a clipped hip pitch only tilts
     the torso a little."""
     pitch_lo, pitch_hi, roll_lo, roll_hi = -limit, limit, -limit, limit
     for s in range(2):
-        if loaded[s]:
+        if bounding[s]:
             ankle = legs[s, 0]  # pitch: the ankle's range
             pitch_lo, pitch_hi = max(pitch_lo, lower[ankle] - q[ankle]), min(pitch_hi, upper[ankle] - q[ankle])
             ankle, hip = legs[s, 2], legs[s, 3]  # roll: the ankle's and the hip's (which moves by -a)
