@@ -15,7 +15,8 @@ robot's before the balancer released the swing foot), direction similarity and t
 with the physics alone as its baseline (MuJoCo stepping the standing robot, no controller).
 Table 3: the same clips as motions they are not, balance on: played 1.15 and 1.3 x faster, mirrored
 (left <-> right), and mirrored at both speeds, a stand-in for the other real clips acceptance runs; on
-the simulator's loop with exact sensors, with a NAO's, and on `naomimic run`'s loop through NAOqi.
+the simulator's loop with exact sensors and with a NAO's, and on `naomimic run`'s loop through NAOqi
+with either.
 Table 4: the same clips, balance on, with the sensors a real robot has instead of MuJoCo's exact ones
 (`naomimic.sim.sensors`: encoder resolution, latency, IMU and FSR noise, each alone and all together),
 the balancer's torso orientation fused with the gyro (`balance.attitude`) against the IMU's orientation
@@ -143,7 +144,8 @@ VARIANTS = ((False, 1.15), (False, 1.3), (True, 1.0), (True, 1.15), (True, 1.3))
 # (what, the controller's sensors, the control loop, on the gains tuned for it)
 STRESS = (("the simulator's loop, exact sensors", SensorModel(), "simulator"),
           ("the simulator's loop, a NAO's sensors (--sensors noisy)", NOISY, "simulator"),
-          ("naomimic run's loop through NAOqi (--loop naoqi), exact sensors", SensorModel(), "naoqi"))
+          ("naomimic run's loop through NAOqi (--loop naoqi), exact sensors", SensorModel(), "naoqi"),
+          ("naomimic run's loop through NAOqi, a NAO's sensors", NOISY, "naoqi"))
 
 
 def stress_table(mocap: Path, sensors: SensorModel = SensorModel(), loop: str = "simulator") -> list[str]:
