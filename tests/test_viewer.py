@@ -195,14 +195,26 @@ def test_the_page_loads_and_shows_the_scene(viewer, browser, tmp_path):
 
 
 def test_live_mode_follows_the_run():
+    """The page shows the newest tick, at most `FPS` times a second of wall-clock time: the run pauses
+    for longer than that once, after tick 30 (this 0.6 s clip simulates within 1 / FPS on a fast machine,
+    where the page then showed only tick 0), and the next tick must be on the page."""
     from naomimic.viewer.cli import Session
+    from naomimic.viewer.scene import FPS
 
     skeleton = clip(10.0, 10.6)
     session = Session(skeleton, view=True, port=0)
+    shown = []
+
+    def on_tick(sim, status):
+        session.on_tick(sim, status)
+        shown.append(session.viewer.index)
+        if len(shown) == 30:
+            time.sleep(1.5 / FPS)
+
     try:
-        result = simulate(skeleton, on_tick=session.on_tick)
+        result = simulate(skeleton, on_tick=on_tick)
         assert len(session.recording) == len(result.times)
-        assert session.viewer.index > 0 and session.viewer._live.value  # it followed the run
+        assert shown[0] == 0 and shown[30] == 30 and session.viewer._live.value  # it followed the run
         session.recording.finish(result)
         session.viewer.done()
         assert not session.viewer._live.value
