@@ -32,8 +32,8 @@ What comes from Aldebaran's documentation (NAOqi 2.x, "doc." below) and what is 
 
 The streaming call: one ``setAngles("Body", angles, 1.0)`` per cycle for all 26 joints, posted (the
 next one waits for its reply: one in flight), at a fixed rate (50 Hz: ALMotion's cycle), with targets
-that the safety layer has already limited in speed and acceleration. ``fractionMaxSpeed`` = `STREAM_FRACTION` (1.0) never
-cuts a step short: each target is at most 0.8 x the maximum speed x one period away, so ALMotion
+that the safety layer has already limited in speed and acceleration. ``fractionMaxSpeed`` =
+`STREAM_FRACTION` (1.0) never cuts a step short: each target is at most 0.8 x the maximum speed x one period away, so ALMotion
 reaches it within its cycle instead of re-planning, every call, a move it cannot finish (the stutter
 and lag users report with small fast ``setAngles`` updates). Measured against the stand-in's ALMotion
 model (`bench/latency.py`, the wave, one run): fraction 1.0 follows the commands ~32 ms late with 0.04 deg

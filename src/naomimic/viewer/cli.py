@@ -79,7 +79,7 @@ class Session:
         total = len(self.recorder.clip) if clocked else None
         self.progress = self.recorder.progress = tqdm(total=total, desc="imitate", unit="tick", disable=None,
                                                       file=sys.stderr, leave=False)
-        self._ticks: queue.SimpleQueue = queue.SimpleQueue()
+        self._ticks: queue.SimpleQueue | None = None if clocked else queue.SimpleQueue()  # a robot's, see on_robot_tick
         self._worker = None if clocked else threading.Thread(target=self._record_robot_ticks, daemon=True)
         if self._worker is not None:
             self._worker.start()
