@@ -102,6 +102,48 @@ def test_floor_without_feet():
     assert np.isnan(nobody).all()
 
 
+def pitched(landmarks: np.ndarray, degrees: float) -> np.ndarray:
+    """The landmarks as a camera pitched down by ``degrees`` sees them (MediaPipe's axes turn with it)."""
+    a = np.radians(degrees)  # about the image's x axis, in MediaPipe's axes (y down, z away): the world's
+    seen = landmarks.copy()  # up, (0, -1, 0) to a level camera, is (0, -cos a, -sin a) to this one
+    seen[:, :3] = landmarks[:, :3] @ np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]]).T
+    return seen
+
+
+def bowing(landmarks: np.ndarray, degrees: float) -> np.ndarray:
+    """The person bowing forward (towards the camera) by ``degrees`` about the hips, legs unmoved."""
+    bowed = pitched(landmarks, degrees)  # the upper body turned about the hips' midpoint, the origin
+    legs = [camera._BLAZEPOSE[f"{side}_{part}"] for side in ("left", "right")
+            for part in ("hip", "knee", "ankle", "heel", "foot_index")]
+    bowed[legs] = landmarks[legs]
+    return bowed
+
+
+def test_a_pitched_camera_is_levelled(monkeypatch):
+    """Seen by a camera above them and aimed 25 deg down, the person seems to lean 25 deg towards it;
+    levelled by their trunk's median lean, they stand as a level camera sees them: a file by its frames,
+    a live stream from its `LEVEL_FRAMES`-th frame on. A bow in 40 % of the frames does not move the
+    level, nor do the frames after `LEVEL_WINDOW`."""
+    upright = joints_of(standing())[0]
+    frames = [pitched(standing(), 25)] * camera.LEVEL_FRAMES
+    live = joints_of(*frames)
+    assert live[0] != pytest.approx(upright, abs=0.05)  # unlevelled until then
+    leaning = live[0, INDEX["neck"]] - live[0, INDEX["torso"]]
+    assert np.degrees(np.arctan2(leaning[1], leaning[2])) == pytest.approx(-25)  # towards the camera (-y)
+    assert live[-1] == pytest.approx(upright, abs=1e-9)
+    assert camera.Level.of(frames).pitch == pytest.approx(np.radians(-25))
+
+    clip = [pitched(bowing(standing(), 60) if k % 5 < 2 else standing(), 25) for k in range(50)]
+    level = camera.Level.of(clip)
+    assert level.pitch == pytest.approx(np.radians(-25))
+    filed = np.array([j for _, j in camera.to_joints(((0.1 * k, f) for k, f in enumerate(clip)), level.rotation())])
+    assert filed[2] == pytest.approx(upright, abs=1e-9)
+    assert filed[0] == pytest.approx(joints_of(bowing(standing(), 60))[0], abs=1e-9)
+
+    monkeypatch.setattr(camera, "LEVEL_WINDOW", 40)  # the frames after the window do not count
+    assert camera.Level.of(frames + frames + [pitched(standing(), 40)] * 100).pitch == pytest.approx(np.radians(-25))
+
+
 def test_sniff():
     assert camera.sniff_video("\0\0\0\x20ftypisom") and camera.sniff_video("RIFF\ufffd\0\0\0AVI LIST")
     assert camera.sniff_video("\x1aE\ufffd\ufffd") and camera.sniff_image("\ufffdPNG\r\n")

@@ -22,6 +22,15 @@ project's environment, turns them into the 15 canonical joints:
   for imitation: NAO stays in place). Each frame's floor is its lowest seen foot point (ankles,
   heels, toe tips); in a frame with none it stays where the last one put it, at first `HIP_HEIGHT`
   below the hips. A person standing on the ground is right; a jump is lost.
+- **level**: MediaPipe's axes are the camera's, so a camera set above or below the person and aimed
+  at them tilts the whole skeleton by its pitch: the person seems to lean back or forward (Pose2Sim's
+  demo cameras look down 16-19 deg). `Level` takes the camera's pitch to be the median, over the
+  frames, of the trunk's lean along the camera's axis (hips' midpoint -> shoulders' midpoint: people
+  stand upright more often than not; a bow in a minority of the frames does not move a median) and
+  turns the skeleton back about the image's horizontal axis. A file is levelled by its first
+  `LEVEL_WINDOW` frames, a live camera by those so far once there are `LEVEL_FRAMES` (a photo is not
+  levelled). The camera's roll is left as it is: from the trunk it cannot be told from a person's
+  sideways lean.
 
 Times are frame index / fps for a file (``rate`` overrides the fps) and seconds since the first
 frame for a camera. `read` is the `FORMATS` reader (a photo is a one-frame skeleton); `stream`
@@ -33,6 +42,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import math
 import os
 import subprocess
 import sys
@@ -81,6 +91,8 @@ _FEET = [_BLAZEPOSE[f"{side}_{part}"] for side in _SIDES for part in ("ankle", "
 VISIBLE = 0.5
 Z_UP = np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]])  # MediaPipe world (x right, y down, z away) -> z up
 HIP_HEIGHT = 0.9  # m, the hip centre above the floor of a standing 1.7 m adult (0.53 H, Winter 2009)
+LEVEL_FRAMES = 30  # frames (~1 s of a camera) before their trunks' median lean counts as the camera's pitch
+LEVEL_WINDOW = 1800  # frames (~1 min): the median is of the first ones (a camera stays put; bounded cost)
 
 
 def sniff_video(head: str) -> bool:
@@ -97,9 +109,10 @@ def read(path: Path, options: Options) -> Skeleton:
     """The skeleton of the person in a video or photo (a photo: one frame at 0 s). Metres, z up,
     floor at z = 0 (see the module doc); ``options.rate`` overrides the video's fps, the other
     options do not apply (MediaPipe's units and axes are known)."""
-    frames = list(stream(path))
-    if not frames:
+    landmarks = list(world_landmarks(str(path)))
+    if not landmarks:
         raise InputError(path, "no frame could be read")
+    frames = list(to_joints(landmarks, Level.of(seen for _, seen in landmarks).rotation()))
     times = np.array([t for t, _ in frames])
     positions = np.array([joints for _, joints in frames])
     if np.isnan(positions).all():
@@ -122,18 +135,20 @@ def stream(source: str | Path, newest: bool = False) -> Iterator[tuple[float, np
     return to_joints(world_landmarks(str(source), newest))
 
 
-def to_joints(frames: Iterable[tuple[float, np.ndarray | None]]) -> Iterator[tuple[float, np.ndarray]]:
+def to_joints(frames: Iterable[tuple[float, np.ndarray | None]],
+              rotation: np.ndarray | None = None) -> Iterator[tuple[float, np.ndarray]]:
     """(time, 33 world landmarks (33, 4): x, y, z m and visibility, or None) -> (time, joints (15, 3)):
-    the canonical joints, z up, floor at z = 0 (see the module doc)."""
+    the canonical joints, z up, levelled by ``rotation`` (3, 3; default: `Level`'s of the frames so
+    far), floor at z = 0 (see the module doc)."""
     floor = -HIP_HEIGHT
+    level = Level()
     for t, landmarks in frames:
         if landmarks is None:
             yield t, np.full((len(JOINTS), 3), np.nan)
             continue
-        points = landmarks[:, :3] @ Z_UP.T
-        unseen = landmarks[:, 3] < VISIBLE
-        unseen[_TRUNK] = False
-        points[unseen] = np.nan
+        if rotation is None:
+            level.add(landmarks)
+        points = _points(landmarks) @ (level.rotation() if rotation is None else rotation).T
         if np.isfinite(feet := points[_FEET, 2]).any():
             floor = np.nanmin(feet)
         joints = points[_GROUPS].mean(axis=1)
@@ -141,6 +156,46 @@ def to_joints(frames: Iterable[tuple[float, np.ndarray | None]]) -> Iterator[tup
             joints[INDEX["head"]] = points[_BLAZEPOSE["nose"]]
         joints[:, 2] -= floor
         yield t, joints
+
+
+def _points(landmarks: np.ndarray) -> np.ndarray:
+    """The landmarks (33, 4) as points (33, 3) in z-up axes, NaN where unseen (but the trunk's)."""
+    points = landmarks[:, :3] @ Z_UP.T
+    unseen = landmarks[:, 3] < VISIBLE
+    unseen[_TRUNK] = False
+    points[unseen] = np.nan
+    return points
+
+
+class Level:
+    """The camera's ``pitch`` (rad, > 0: the skeleton seems to lean away from the camera) from the
+    first `LEVEL_WINDOW` frames ``add``-ed (module doc), and ``rotation()``, about x, that takes it back."""
+
+    def __init__(self):
+        self.pitch = 0.0
+        self._leans: list[float] = []  # per frame, rad: atan2(trunk_y, trunk_z), y away from the camera
+
+    @classmethod
+    def of(cls, frames: Iterable[np.ndarray | None]) -> Level:
+        """The estimate from ``frames`` (landmarks (33, 4), or None: no person)."""
+        level = cls()
+        for landmarks in frames:
+            level.add(landmarks)
+        return level
+
+    def add(self, landmarks: np.ndarray | None) -> None:
+        if landmarks is None or len(self._leans) >= LEVEL_WINDOW:
+            return
+        shoulders, hips = (landmarks[_TRUNK, :3] @ Z_UP.T).reshape(2, 2, 3).transpose(1, 0, 2)  # (left, right)
+        trunk = shoulders.mean(axis=0) - hips.mean(axis=0)
+        self._leans.append(math.atan2(trunk[1], trunk[2]))
+        if len(self._leans) >= LEVEL_FRAMES:
+            self.pitch = float(np.median(self._leans))
+
+    def rotation(self) -> np.ndarray:
+        """The rotation (3, 3) about x by ``pitch``: it turns a trunk leaning by ``pitch`` upright."""
+        c, s = math.cos(self.pitch), math.sin(self.pitch)
+        return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
 def world_landmarks(source: str, newest: bool = False) -> Iterator[tuple[float, np.ndarray | None]]:
