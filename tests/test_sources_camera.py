@@ -121,24 +121,29 @@ def bowing(landmarks: np.ndarray, degrees: float) -> np.ndarray:
 
 def test_a_pitched_camera_is_levelled(monkeypatch):
     """Seen by a camera above them and aimed 25 deg down, the person seems to lean 25 deg towards it;
-    levelled by their trunk's median lean, they stand as a level camera sees them: a file by its frames,
-    a live stream from its `LEVEL_FRAMES`-th frame on. A bow in 40 % of the frames does not move the
-    level, nor do the frames after `LEVEL_WINDOW`."""
+    levelled by their trunk's median lean, they stand as a level camera sees them: a file by its frames
+    if it has `LEVEL_FRAMES` (not a photo), a live stream by those so far. A bow in 40 % of the frames
+    does not move the level, nor do the frames after `LEVEL_WINDOW`."""
     upright = joints_of(standing())[0]
     frames = [pitched(standing(), 25)] * camera.LEVEL_FRAMES
-    live = joints_of(*frames)
-    assert live[0] != pytest.approx(upright, abs=0.05)  # unlevelled until then
-    leaning = live[0, INDEX["neck"]] - live[0, INDEX["torso"]]
+
+    def levelled(frames, rotation):  # a file's way: one rotation for all its frames
+        return np.array([j for _, j in camera.to_joints(((0.1 * k, f) for k, f in enumerate(frames)), rotation)])
+
+    raw = levelled(frames, np.eye(3))
+    leaning = raw[0, INDEX["neck"]] - raw[0, INDEX["torso"]]
     assert np.degrees(np.arctan2(leaning[1], leaning[2])) == pytest.approx(-25)  # towards the camera (-y)
-    assert live[-1] == pytest.approx(upright, abs=1e-9)
+    for joints in joints_of(*frames):  # live
+        assert joints == pytest.approx(upright, abs=1e-9)
     assert camera.Level.of(frames).pitch == pytest.approx(np.radians(-25))
+    assert camera.Level.of(frames[1:]).pitch == 0.0  # one frame short
 
     clip = [pitched(bowing(standing(), 60) if k % 5 < 2 else standing(), 25) for k in range(50)]
     level = camera.Level.of(clip)
     assert level.pitch == pytest.approx(np.radians(-25))
-    filed = np.array([j for _, j in camera.to_joints(((0.1 * k, f) for k, f in enumerate(clip)), level.rotation())])
+    filed = levelled(clip, level.rotation())
     assert filed[2] == pytest.approx(upright, abs=1e-9)
-    assert filed[0] == pytest.approx(joints_of(bowing(standing(), 60))[0], abs=1e-9)
+    assert filed[0] == pytest.approx(levelled([bowing(standing(), 60)], np.eye(3))[0], abs=1e-9)
 
     monkeypatch.setattr(camera, "LEVEL_WINDOW", 40)  # the frames after the window do not count
     assert camera.Level.of(frames + frames + [pitched(standing(), 40)] * 100).pitch == pytest.approx(np.radians(-25))

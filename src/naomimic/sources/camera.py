@@ -28,9 +28,10 @@ project's environment, turns them into the 15 canonical joints:
   frames, of the trunk's lean along the camera's axis (hips' midpoint -> shoulders' midpoint: people
   stand upright more often than not; a bow in a minority of the frames does not move a median) and
   turns the skeleton back about the image's horizontal axis. A file is levelled by its first
-  `LEVEL_WINDOW` frames, a live camera by those so far once there are `LEVEL_FRAMES` (a photo is not
-  levelled). The camera's roll is left as it is: from the trunk it cannot be told from a person's
-  sideways lean.
+  `LEVEL_WINDOW` frames if it has `LEVEL_FRAMES` (a photo is not levelled: one frame cannot tell the
+  camera's pitch from the person's lean); a live stream by its frames so far, from the first (so that
+  the robot's target never jumps by the pitch once there are enough). The camera's roll is left as
+  it is: from the trunk it cannot be told from a person's sideways lean.
 
 Times are frame index / fps for a file (``rate`` overrides the fps) and seconds since the first
 frame for a camera. `read` is the `FORMATS` reader (a photo is a one-frame skeleton); `stream`
@@ -91,7 +92,7 @@ _FEET = [_BLAZEPOSE[f"{side}_{part}"] for side in _SIDES for part in ("ankle", "
 VISIBLE = 0.5
 Z_UP = np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]])  # MediaPipe world (x right, y down, z away) -> z up
 HIP_HEIGHT = 0.9  # m, the hip centre above the floor of a standing 1.7 m adult (0.53 H, Winter 2009)
-LEVEL_FRAMES = 30  # frames (~1 s of a camera) before their trunks' median lean counts as the camera's pitch
+LEVEL_FRAMES = 30  # frames (~1 s of video) a file needs for its trunks' median lean to count as the camera's pitch
 LEVEL_WINDOW = 1800  # frames (~1 min): the median is of the first ones (a camera stays put; bounded cost)
 
 
@@ -139,9 +140,9 @@ def to_joints(frames: Iterable[tuple[float, np.ndarray | None]],
               rotation: np.ndarray | None = None) -> Iterator[tuple[float, np.ndarray]]:
     """(time, 33 world landmarks (33, 4): x, y, z m and visibility, or None) -> (time, joints (15, 3)):
     the canonical joints, z up, levelled by ``rotation`` (3, 3; default: `Level`'s of the frames so
-    far), floor at z = 0 (see the module doc)."""
+    far, from the first), floor at z = 0 (see the module doc)."""
     floor = -HIP_HEIGHT
-    level = Level()
+    level = Level(least=1)
     for t, landmarks in frames:
         if landmarks is None:
             yield t, np.full((len(JOINTS), 3), np.nan)
@@ -169,10 +170,11 @@ def _points(landmarks: np.ndarray) -> np.ndarray:
 
 class Level:
     """The camera's ``pitch`` (rad, > 0: the skeleton seems to lean away from the camera) from the
-    first `LEVEL_WINDOW` frames ``add``-ed (module doc), and ``rotation()``, about x, that takes it back."""
+    first `LEVEL_WINDOW` frames ``add``-ed (module doc), once there are ``least``, and ``rotation()``,
+    about x, that takes it back."""
 
-    def __init__(self):
-        self.pitch = 0.0
+    def __init__(self, least: int = LEVEL_FRAMES):
+        self.least, self.pitch = least, 0.0
         self._leans: list[float] = []  # per frame, rad: atan2(trunk_y, trunk_z), y away from the camera
 
     @classmethod
@@ -189,7 +191,7 @@ class Level:
         shoulders, hips = (landmarks[_TRUNK, :3] @ Z_UP.T).reshape(2, 2, 3).transpose(1, 0, 2)  # (left, right)
         trunk = shoulders.mean(axis=0) - hips.mean(axis=0)
         self._leans.append(math.atan2(trunk[1], trunk[2]))
-        if len(self._leans) >= LEVEL_FRAMES:
+        if len(self._leans) >= self.least:
             self.pitch = float(np.median(self._leans))
 
     def rotation(self) -> np.ndarray:
