@@ -55,6 +55,29 @@ def test_a_glitch_is_rejected_and_counted():
     assert np.array_equal(cleaned.positions[rest], motion().positions[rest])
 
 
+def test_a_return_after_a_loss_is_taken_once_it_stays():
+    """Nobody for 2 s; then a false detection for 0.3 s (a foot 1.4 m up); nobody again for 1 s; then the
+    person back for good. The false detection never comes through; the person does, 0.5 s after their
+    return (`Limits.confirm`), in batch and streaming alike. A gap under 1 s is bridged at once."""
+    skeleton = motion()
+    p, t = skeleton.positions, skeleton.times  # 30 Hz
+    p[300:360] = np.nan  # 2 s
+    p[360:369, INDEX["right_foot"]] += (0.0, 0.0, 1.3)  # 0.3 s of a wrong pose
+    p[369:399] = np.nan  # 1 s
+    p[600:615] = np.nan  # 0.5 s: not a loss that makes a return tentative
+    cleaned, report = clean(skeleton)
+    q = cleaned.positions
+    assert np.isnan(q[360:369]).all()
+    back = np.flatnonzero(~np.isnan(q[399:, 0, 0]))[0] + 399
+    assert t[back] - t[399] == pytest.approx(Limits().confirm, abs=1 / 30 + 1e-9)
+    assert np.array_equal(q[back:600], motion().positions[back:600])
+    assert np.array_equal(q[615:], motion().positions[615:])
+    assert report.outliers == 15 * (9 + (back - 399))
+    cleaner = Cleaner()
+    streamed = np.array([cleaner(time, frame) for time, frame in zip(t, p)])
+    np.testing.assert_array_equal(streamed, q)
+
+
 def test_a_real_jump_is_taken_back_within_distance_over_max_speed():
     """The whole person jumps 1 m (a tracker re-registering) and stays: every joint is rejected for
     until 10 m/s x the time since it was last accepted, plus 5 cm, reaches 1 m, then followed."""

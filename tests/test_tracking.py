@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from naomimic.human.skeleton import INDEX, Skeleton
-from naomimic.human.cleanup import Cleaner
+from naomimic.human.cleanup import Cleaner, clean
 from naomimic.human.tracking import EASE, HOLD, fill_lost, hold_lost, standing
 from naomimic.pipeline import Retargeter, retarget
 from naomimic.sources.builtin import builtin_motion
@@ -57,7 +57,7 @@ def test_streaming_from_the_cleaners_memory_equals_batch():
     for t, p in zip(lost.times, lost.positions):
         cleaner(t, p)
         streamed.append(hold_lost(cleaner.last, cleaner.lost_for(t)))
-    np.testing.assert_allclose(streamed, fill_lost(lost).positions, atol=1e-12)
+    np.testing.assert_allclose(streamed, fill_lost(clean(lost)[0]).positions, atol=1e-12)  # as a clip is read
 
 
 def test_a_joint_never_seen_starts_standing():

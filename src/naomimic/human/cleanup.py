@@ -19,6 +19,11 @@ frame, apart from the time rule below. Positions are metres, z up (the `Skeleton
   within distance / max_speed. The first sample of a stream, or one that itself jumped from an
   unconfirmed one, only counts as a reference once the next sample confirms it: a lone first frame
   (a T-pose before the take) cannot lock the joint out.
+- **returns**: a joint back after more than ``reacquire`` (1 s, the tracking's hold) without an
+  accepted sample is tentative: it is rejected until it has been there in every frame for ``confirm``
+  (0.5 s), so that a tracker's brief false detection after a loss (OpenCV's vtest.avi through
+  MediaPipe: a "person" for 0.4 s with a foot 1.4 m up, between seconds with nobody) does not reach
+  the robot; a person who comes back is followed 0.5 s later. Counted with the outliers.
 - **bones**: a joint whose bone to its parent (torso -> neck -> head and shoulders, shoulder ->
   elbow -> hand, torso -> hip -> knee -> foot) is more than ``bone_change`` (30 %) off that bone's
   running median (the last `WINDOW` finite lengths, once there are `MIN_LENGTHS`) is rejected.
@@ -66,9 +71,12 @@ class Limits:
     noise: float = 0.05  # m, tracker jitter allowed on top of max_speed
     bone_change: float = 0.3  # relative change of a bone's length
     swap_ratio: float = 0.25  # the cost a swap must beat, relative to the frame as given
+    reacquire: float = 1.0  # s without an accepted sample after which a joint's return is tentative
+    confirm: float = 0.5  # s a tentative joint must be there, frame after frame, to be accepted
 
     def array(self) -> np.ndarray:
-        return np.array([self.reach, self.max_speed, self.noise, self.bone_change, self.swap_ratio])
+        return np.array([self.reach, self.max_speed, self.noise, self.bone_change, self.swap_ratio,
+                         self.reacquire, self.confirm])
 
 
 @dataclass(frozen=True)
@@ -95,12 +103,14 @@ class Report:
 
 class _State:
     """The cleaner's memory per joint: last accepted position and time, whether that is confirmed,
-    and the recent lengths of each bone (as they came, a ring of `WINDOW`, and sorted)."""
+    since when a tentative return has been there (NaN: none), and the recent lengths of each bone (as
+    they came, a ring of `WINDOW`, and sorted)."""
 
     def __init__(self):
         self.last = np.full((len(JOINTS), 3), np.nan)
         self.last_time = np.full(len(JOINTS), np.nan)
         self.confirmed = np.zeros(len(JOINTS), np.bool_)
+        self.returning = np.full(len(JOINTS), np.nan)
         self.lengths = np.full((len(BONES), WINDOW), np.nan)
         self.ordered = np.full((len(BONES), WINDOW), np.nan)  # each row's first min(count, WINDOW) ascending
         self.counts = np.zeros(len(BONES), np.int64)
@@ -108,7 +118,7 @@ class _State:
     @property
     def arrays(self) -> tuple[np.ndarray, ...]:
         """The compiled `_step`'s state arguments, after the time and the frame."""
-        return self.last, self.last_time, self.confirmed, self.lengths, self.ordered, self.counts
+        return self.last, self.last_time, self.confirmed, self.returning, self.lengths, self.ordered, self.counts
 
 
 def clean(skeleton: Skeleton, limits: Limits = Limits()) -> tuple[Skeleton, Report]:
@@ -256,10 +266,11 @@ def _insert(ordered, n, old, new):
 
 
 @numba.njit(cache=True)
-def _step(t, joints, last, last_time, confirmed, lengths, ordered, counts, limits):
+def _step(t, joints, last, last_time, confirmed, returning, lengths, ordered, counts, limits):
     """Clean one frame ``joints`` (15, 3) at time ``t`` in place, updating the state arrays; the
     numbers of samples rejected, of limb swaps undone and of joints missing after it."""
     reach, max_speed, noise, bone_change, ratio = limits[0], limits[1], limits[2], limits[3], limits[4]
+    reacquire, confirm = limits[5], limits[6]
     for j in range(joints.shape[0]):
         if not (np.isfinite(joints[j, 0]) and np.isfinite(joints[j, 1]) and np.isfinite(joints[j, 2])):
             joints[j, :] = np.nan
@@ -271,6 +282,15 @@ def _step(t, joints, last, last_time, confirmed, lengths, ordered, counts, limit
         if _distance(joints[j], middle) > reach:
             joints[j, :] = np.nan
             outliers += 1
+    for j in range(joints.shape[0]):
+        if joints[j, 0] != joints[j, 0]:
+            returning[j] = np.nan  # a gap: a tentative return starts over
+        elif t - last_time[j] > reacquire:  # back after a loss (never seen: NaN, not tentative)
+            if returning[j] != returning[j]:
+                returning[j] = t
+            if t - returning[j] < confirm:
+                joints[j, :] = np.nan
+                outliers += 1
     swaps = _unswap(joints, last, noise, ratio)
     near = np.zeros(joints.shape[0], np.bool_)  # within reach of the last accepted position
     for j in range(joints.shape[0]):
@@ -301,17 +321,19 @@ def _step(t, joints, last, last_time, confirmed, lengths, ordered, counts, limit
             confirmed[j] = near[j]
             last[j, :] = joints[j, :]
             last_time[j] = t
+            returning[j] = np.nan
         else:
             missing += 1
     return outliers, swaps, missing
 
 
 @numba.njit(cache=True)
-def _clean_batch(times, positions, last, last_time, confirmed, lengths, ordered, counts, limits):
+def _clean_batch(times, positions, last, last_time, confirmed, returning, lengths, ordered, counts, limits):
     """`_step` over N frames (N, 15, 3) in place; the total numbers of rejections and swaps."""
     outliers, swaps = 0, 0
     for i in range(times.shape[0]):
-        o, s, _ = _step(times[i], positions[i], last, last_time, confirmed, lengths, ordered, counts, limits)
+        o, s, _ = _step(times[i], positions[i], last, last_time, confirmed, returning, lengths, ordered, counts,
+                        limits)
         outliers += o
         swaps += s
     return outliers, swaps

@@ -5,7 +5,8 @@ dropout is bridged without a twitch), then eases in ``ease`` s, with the smooths
 w = 3 s^2 - 2 s^3 of s = (lost - hold) / ease, to where it would be on a person standing at ease
 (`standing`: the built-in standing pose at the body's place, heading and size). A person who has
 left the view thus ends with the robot standing, feet down, arms by its sides; a joint back in view
-is taken at once (the One Euro filter downstream smooths the step). A joint never seen starts at
+is taken as soon as the cleaner accepts it (after a loss of over 1 s, once it has been there for 0.5 s:
+`cleanup`'s returns; the One Euro filter downstream smooths the step). A joint never seen starts at
 the standing pose. `hold_lost` does it for one frame from a streaming `Cleaner`'s memory of each
 joint (its last accepted position and time), `fill_lost` for a whole clip; both compute the same thing.
 """
