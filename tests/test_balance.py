@@ -79,6 +79,26 @@ def test_upright_limits_the_lean_and_keeps_the_legs_on_the_floor_as_they_were():
     assert same is targets and kept[2] == 1.0
 
 
+def test_upright_turns_the_torso_at_most_max_turn_a_tick_towards_the_persons_lean():
+    """A trunk swung from 35 deg to the side back upright within one tick (the kick's return) is
+    followed at the rate given, in the plane of the swing, and reached once within it."""
+    targets, _ = mapping().frame(MOTION.positions[0])
+    side = np.array([0.0, math.sin(0.61), math.cos(0.61)])  # 35 deg about x
+    step = math.radians(75.0) * 0.01
+    last, swings = side, []
+    for _ in range(200):
+        out, floor = upright(targets, np.array([0.0, 0.0, 1.0]), math.radians(35.0), last, step)
+        swings.append(math.acos(min(1.0, float(floor @ last))))
+        assert floor[0] == pytest.approx(0.0, abs=1e-12)  # in the plane of the swing
+        legs = [TARGETS.index(s + j) for s in "LR" for j in ("Knee", "Ankle")]
+        hips = targets[[TARGETS.index(s + "Hip") for s in "LR"]].mean(axis=0)
+        np.testing.assert_allclose((out[legs] - hips) @ floor, (targets[legs] - hips) @ [0.0, 0.0, 1.0], atol=1e-12)
+        last = floor
+    assert max(swings) == pytest.approx(step)
+    assert swings[0] == pytest.approx(step) and floor[2] == 1.0 and swings[-1] == 0.0  # 0.61 / step = 47 ticks
+    assert upright(targets, side, math.radians(35.0), side, step)[0] is targets  # still: nothing turned
+
+
 def test_pid_anti_windup_and_no_derivative_kick():
     pid = PID(Gains(1.0, 10.0, 0.5), limit=0.2)
     for _ in range(200):

@@ -72,6 +72,15 @@ LIMIT = math.radians(25.0)  # largest ankle correction per axis (rad)
 # (CMU 13_29's windmill toe touches lean the trunk 70 deg), imitated fully with the feet planted, drives
 # a hip roll to its limit, where the roll correction has no room left, and the robot tips over sideways.
 MAX_TILT = math.radians(35.0)
+# and tilts at most this fast (rad/s) on both feet, and once the weight goes onto one (SHIFT, SINGLE,
+# LAND): the kick's trunk, imitated 35 deg to the side of the stance leg, swung back upright at 100 deg/s
+# as the person put the foot down, and the robot rolled over its stance sole's edge (1.15 x faster, on
+# the NAOqi loop). Of the 312 runs of bench/balance.py's clips and variants under its four conditions,
+# 15 fell without a limit; one limit on all phases of 60 / 75 / 90 deg/s: 12 / 12 / 11 (at 90 the kick
+# itself fell on the NAOqi loop with a NAO's sensors; at 60 BalancingTrial's single support went from
+# 93 to 74 %); 60 or 75 on one foot with none on two: 12 / 10; 180 on two and 75 on one: 10, none of
+# them the kick's (the rest CMU 131_01's squat, see `correct`).
+MAX_TILT_RATE = (math.radians(180.0), math.radians(75.0))
 # The body can follow the person only as fast as its balance allows: in a closed loop the skeleton is
 # low-passed at 1 Hz (a One Euro filter with beta = 0). Measured on the real clips (jumps, kicks, jumping
 # jacks), the faster default filter lets the posture change faster than the ankles can keep the CoM over
@@ -176,6 +185,8 @@ class AnkleStrategy:
         self._gyro = np.zeros(3)  # the torso's angular rate (rad/s, torso axes), from the IMU
         self._bearing = BOTH  # the feet carrying at least `UNLOADED` of the weight (FSRs), see `correct`
         self._posed = ((-1, np.eye(3)), (-1, np.eye(3)))  # (stance sole, torso orientation) of the last 2 poses
+        self._floor: np.ndarray | None = None  # the last solved pose's floor normal (torso frame), see `solve`
+        self._turn = 0.0  # rad: the most the torso may tilt this tick (`MAX_TILT_RATE` of the phase)
         self._legs = np.array([[robot.index(s + j) for j in LEANING] for s in "LR"])  # (2, 4) `LEANING` joints
 
     # -- phases -----------------------------------------------------------------------------------------
@@ -246,18 +257,22 @@ class AnkleStrategy:
         inside = margin(polygon, state.com[:2])
         stance = margin(state.corners[self.stance], state.com[:2]) if self.stance >= 0 else inside
         self._advance(human, weight, state, stance)
+        self._turn = MAX_TILT_RATE[self.phase != Phase.DOUBLE] * dt
         self._report = (state.com[:2], reference, polygon, inside)
         self._bearing = np.array(state.load) >= UNLOADED
 
     def solve(self, solver: Solver, targets: np.ndarray, floor: np.ndarray, previous: np.ndarray | None) -> np.ndarray:
-        """The IK (26,) of ``targets`` (12, 3), the torso leaning at most `MAX_TILT` (`upright`), with the
-        planted feet on the floor (`place_feet`) and the feedforward: the feet moved along the floor by
-        the shift that puts the pose's GCoM (stance sole flat on the floor) over the reference. The shift
-        moves the CoM, which moves the shift a little: `SHIFT_ITERATIONS` rounds, in compiled code."""
+        """The IK (26,) of ``targets`` (12, 3), the torso leaning at most `MAX_TILT`, and tilting from the
+        last pose no faster than the phase's `MAX_TILT_RATE` (`upright`), with the planted feet on the
+        floor (`place_feet`) and the feedforward: the feet moved along the floor by the shift that puts
+        the pose's GCoM (stance sole flat on the floor) over the reference. The shift moves the CoM, which
+        moves the shift a little: `SHIFT_ITERATIONS` rounds, in compiled code."""
         kin, e = self.estimate.kin, self.estimate
         single = self.stance if self.phase == Phase.SINGLE else -1
         stance = np.full(3, np.nan) if self.stance_offset is None else self.stance_offset
-        targets, floor = upright(np.ascontiguousarray(targets, dtype=float), np.asarray(floor, dtype=float), MAX_TILT)
+        targets, floor = upright(np.ascontiguousarray(targets, dtype=float), np.asarray(floor, dtype=float), MAX_TILT,
+                                 self._floor, self._turn)
+        self._floor = floor
         foot = max(self.stance, 0)
         q, torso = _balanced_ik(targets, floor, np.array(self.planted()), stance, self.anchor, MIN_KNEE,
                                 solver.neutral if previous is None else previous, solver.arrays, kin.chain, kin.coms,

@@ -119,21 +119,41 @@ def place(targets, floor, planted, shift, stance, anchor, min_knee, lift, out):
             out[knee] = _knee(targets[hip], targets[knee], out[ankle], targets[hip], targets[ankle], not planted[s])
 
 
-def upright(targets: np.ndarray, floor: np.ndarray, max_tilt: float) -> tuple[np.ndarray, np.ndarray]:
-    """(targets, floor) with the torso leaning at most ``max_tilt`` (rad) from the vertical: the floor
-    normal (torso frame) turned towards the torso's z axis, and the knees and ankles turned with it
-    about the hips' midpoint, so the legs keep their pose relative to the floor (the arms theirs
+_SAME = np.eye(3)  # no turn
+_SAME.setflags(write=False)
+_UP = np.array([0.0, 0.0, 1.0])  # the torso's z axis
+
+
+def upright(targets: np.ndarray, floor: np.ndarray, max_tilt: float, last: np.ndarray | None = None,
+            max_turn: float = math.inf) -> tuple[np.ndarray, np.ndarray]:
+    """(targets, floor) with the torso leaning at most ``max_tilt`` (rad) from the vertical and, given
+    the ``last`` tick's floor normal, tilting at most ``max_turn`` (rad) from it: the floor normal (torso
+    frame) turned towards the torso's z axis, then towards ``last``, and the knees and ankles turned
+    with it about the hips' midpoint, so the legs keep their pose relative to the floor (the arms theirs
     relative to the torso)."""
-    tilt = math.acos(min(1.0, max(-1.0, floor[2])))
-    if tilt <= max_tilt:
+    lean = _within(floor, _UP, max_tilt)
+    rate = _SAME if last is None else _within(lean @ floor, last, max_turn)
+    if lean is _SAME and rate is _SAME:
         return targets, floor
-    axis = np.array([floor[1], -floor[0], 0.0]) / math.hypot(floor[0], floor[1])  # floor x z: turns it to z
-    turn = Rotation.from_rotvec((tilt - max_tilt) * axis).as_matrix()
+    turn = rate @ lean
     out = targets.copy()
     centre = targets[_LEGS[:, 0]].mean(axis=0)
     moved = _LEGS[:, 1:].ravel()
     out[moved] = (targets[moved] - centre) @ turn.T + centre
     return out, turn @ floor
+
+
+def _within(v: np.ndarray, centre: np.ndarray, angle: float) -> np.ndarray:
+    """The rotation (3, 3) that turns the unit vector ``v`` towards the unit ``centre``, in their plane,
+    until it is at most ``angle`` (rad) from it; `_SAME` where it already is (checked in scalars: once
+    a tick, mostly no turn)."""
+    (x, y, z), (a, b, c) = v.tolist(), centre.tolist()
+    axis = (y * c - z * b, z * a - x * c, x * b - y * a)  # v x centre
+    sine = math.sqrt(axis[0] ** 2 + axis[1] ** 2 + axis[2] ** 2)
+    off = math.atan2(sine, x * a + y * b + z * c)
+    if off <= angle or sine == 0.0:
+        return _SAME
+    return Rotation.from_rotvec((off - angle) / sine * np.array(axis)).as_matrix()
 
 
 def place_feet(targets: np.ndarray, floor: np.ndarray, planted: tuple[bool, bool],
