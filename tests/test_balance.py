@@ -13,6 +13,7 @@ from naomimic.balance.support import Hull, Support, SupportDetector, margin, sup
 from naomimic.errors import Diverged
 from naomimic.human.mapping import mapping
 from naomimic.human.skeleton import INDEX
+from naomimic.robot.description import load_robot
 from naomimic.robot.ik import TARGETS, solver
 from naomimic.robot.kinematics import kinematics
 from naomimic.sim.simulation import Simulation
@@ -266,33 +267,58 @@ def test_a_released_foot_never_comes_down_on_an_edge():
     assert clearance(balancer.solve(ik, targets, floor, None)) >= SWING_CLEARANCE - 1e-3
 
 
+def settled(standing: np.ndarray):
+    """The robot standing still in ``standing``: its simulator and measurement."""
+    sim = Simulation()
+    m = sim.reset(standing)
+    for _ in range(50):
+        m = sim.step(standing, 0.01)
+    return sim, m
+
+
+def pitch_correction(m, q: np.ndarray, pitched_back: float, right: float) -> float:
+    """The ankle pitch correction b (deg) a fresh balancer in double support gives the pose ``q`` when
+    the torso's reading of ``m`` is pitched back by ``pitched_back`` (rad) and the right foot's FSRs read
+    ``right`` of what they do."""
+    import dataclasses
+
+    from naomimic.balance.ankle import AnkleStrategy, Phase
+
+    c, s = math.cos(pitched_back), math.sin(pitched_back)
+    reading = dataclasses.replace(m, torso=np.array([[c, 0, -s], [0, 1, 0], [s, 0, c]]) @ m.torso,
+                                  fsr=m.fsr * np.repeat([1.0, right], 4))
+    balancer = AnkleStrategy(load_robot())
+    balancer.plan(Support.DOUBLE, reading, 0.0)
+    assert balancer.phase == Phase.DOUBLE and balancer.status is None
+    balancer.correct(q, 0.01)
+    return math.degrees(balancer.status.correction[0])
+
+
 def test_a_foot_that_carries_nothing_does_not_bound_the_ankle_corrections(standing):
     """The robot leaning back on both feet, the right ankle's pitch 1 deg from its lower limit: while
     the right foot carries weight, the pitch correction stops there (a planted leg must not leave its
     range); once its FSRs read nothing, the left leg, which bears the weight, leans on (the right ankle
     then stops at its limit in the safety layer). Bounded by the unloaded foot, the robot tipped
     backwards out of a deep squat."""
-    import dataclasses
-
-    from naomimic.balance.ankle import AnkleStrategy, Phase
-
-    sim = Simulation()
-    m = sim.reset(standing)
-    for _ in range(50):
-        m = sim.step(standing, 0.01)
-    robot = sim.robot
-    ankle = robot.index("RAnklePitch")
+    sim, m = settled(standing)
+    ankle = sim.robot.index("RAnklePitch")
     q = standing.copy()
-    q[ankle] = robot.lower[ankle] + math.radians(1.0)
-    back = math.radians(8.0)  # the torso's reading pitched back: the CoM behind the soles
-    tilted = np.array([[math.cos(back), 0, -math.sin(back)], [0, 1, 0], [math.sin(back), 0, math.cos(back)]]) @ m.torso
-    corrections = []
-    for right in (1.0, 0.0):  # the right foot's share of what its FSRs read
-        reading = dataclasses.replace(m, torso=tilted, fsr=m.fsr * np.repeat([1.0, right], 4))
-        balancer = AnkleStrategy(robot)
-        balancer.plan(Support.DOUBLE, reading, 0.0)
-        assert balancer.phase == Phase.DOUBLE and balancer.status is None
-        balancer.correct(q, 0.01)
-        corrections.append(math.degrees(balancer.status.correction[0]))
+    q[ankle] = sim.robot.lower[ankle] + math.radians(1.0)
+    corrections = [pitch_correction(m, q, math.radians(8.0), right) for right in (1.0, 0.0)]
     assert corrections[0] == pytest.approx(-1.0, abs=1e-6)  # b < 0 lowers the ankles' pitch: moves the CoM ahead
     assert corrections[1] < -3.0
+
+
+def test_on_both_feet_the_hips_pitch_range_bounds_the_ankle_correction(standing):
+    """Both hip pitches 1 deg from their lower limit and the CoM well ahead: the pitch
+    correction (which moves the hips by -b) stops there while both feet bear weight (a clipped hip
+    pitches the torso with the legs: bvhTools' 240 s clip rocked into a fall so), but not once one foot
+    carries nothing."""
+    sim, m = settled(standing)
+    q = standing.copy()
+    for side in "LR":
+        hip = sim.robot.index(side + "HipPitch")
+        q[hip] = sim.robot.lower[hip] + math.radians(1.0)
+    corrections = [pitch_correction(m, q, math.radians(-16.0), right) for right in (1.0, 0.0)]
+    assert corrections[0] == pytest.approx(1.0, abs=1e-6)  # b > 0 raises the ankles: moves the CoM back
+    assert corrections[1] > 3.0

@@ -329,15 +329,24 @@ class AnkleStrategy:
 @numba.njit(cache=True)
 def _room(q, legs, bounding, lower, upper, limit):
     """(pitch lo, hi, roll lo, hi): the ranges of the corrections b and a within +-``limit`` that keep the
-    ``bounding`` legs' ankles, and for roll their hips, within their ranges (``legs`` (2, 4) the `LEANING`
-    joints). The roll limits of the two hips differ (mirrored), so a clipped hip would break the legs'
-    parallelogram and lift a foot; both HipPitch ranges are equal, and a clipped hip pitch only tilts
-    the torso a little."""
+    ``bounding`` legs' ankles, for roll their hips, and for pitch their hips too while both legs bound,
+    within their ranges (``legs`` (2, 4) the `LEANING` joints). The roll limits of the two hips differ
+    (mirrored), so a clipped hip roll would break the legs' parallelogram and lift a foot. A clipped hip
+    pitch tilts the torso with the legs, so the correction moves the CoM further than the feedback
+    expects: bent 33 deg forward, both hip pitches slamming into their -88 deg limit, bvhTools' 240 s
+    clip rocked fore and aft and fell on the NAOqi loop (both sensors; it stands with this bound, and
+    bench/clips.py's falls went from 6 to 4 of 56). On one leg the bound is not applied: there it cost
+    falls of the variants (1 / 1 / 3 / 4 of 65 on the four conditions instead of 0 / 2 / 3 / 5, one of
+    them on the simulator's loop with exact sensors) and CMU 131_01's single support (81 -> 78 %);
+    bounded on both feet only, 0 / 3 / 3 / 5, and 87 %."""
     pitch_lo, pitch_hi, roll_lo, roll_hi = -limit, limit, -limit, limit
+    both = bounding[0] and bounding[1]
     for s in range(2):
         if bounding[s]:
-            ankle = legs[s, 0]  # pitch: the ankle's range
+            ankle, hip = legs[s, 0], legs[s, 1]  # pitch: the ankle's range, both feet down the hip's (moves by -b)
             pitch_lo, pitch_hi = max(pitch_lo, lower[ankle] - q[ankle]), min(pitch_hi, upper[ankle] - q[ankle])
+            if both:
+                pitch_lo, pitch_hi = max(pitch_lo, q[hip] - upper[hip]), min(pitch_hi, q[hip] - lower[hip])
             ankle, hip = legs[s, 2], legs[s, 3]  # roll: the ankle's and the hip's (which moves by -a)
             roll_lo, roll_hi = max(roll_lo, lower[ankle] - q[ankle]), min(roll_hi, upper[ankle] - q[ankle])
             roll_lo, roll_hi = max(roll_lo, q[hip] - upper[hip]), min(roll_hi, q[hip] - lower[hip])
