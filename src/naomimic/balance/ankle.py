@@ -79,7 +79,7 @@ MAX_TILT = math.radians(35.0)
 # 15 fell without a limit; one limit on all phases of 60 / 75 / 90 deg/s: 12 / 12 / 11 (at 90 the kick
 # itself fell on the NAOqi loop with a NAO's sensors; at 60 BalancingTrial's single support went from
 # 93 to 74 %); 60 or 75 on one foot with none on two: 12 / 10; 180 on two and 75 on one: 10, none of
-# them the kick's (the rest CMU 131_01's squat, see `correct`).
+# them the kick's (the rest CMU 131_01's squat, see `correct`; all before the hips' pitch bound, `_room`).
 MAX_TILT_RATE = (math.radians(180.0), math.radians(75.0))
 # The body can follow the person only as fast as its balance allows: in a closed loop the skeleton is
 # low-passed at 1 Hz (a One Euro filter with beta = 0). Measured on the real clips (jumps, kicks, jumping
