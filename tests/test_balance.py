@@ -86,13 +86,13 @@ def test_upright_turns_the_torso_at_most_max_turn_a_tick_towards_the_persons_lea
     targets, _ = mapping().frame(MOTION.positions[0])
     side = np.array([0.0, math.sin(0.61), math.cos(0.61)])  # 35 deg about x
     step = math.radians(75.0) * 0.01
+    legs = [TARGETS.index(s + j) for s in "LR" for j in ("Knee", "Ankle")]
+    hips = targets[[TARGETS.index(s + "Hip") for s in "LR"]].mean(axis=0)
     last, swings = side, []
     for _ in range(200):
         out, floor = upright(targets, np.array([0.0, 0.0, 1.0]), math.radians(35.0), last, step)
         swings.append(math.acos(min(1.0, float(floor @ last))))
         assert floor[0] == pytest.approx(0.0, abs=1e-12)  # in the plane of the swing
-        legs = [TARGETS.index(s + j) for s in "LR" for j in ("Knee", "Ankle")]
-        hips = targets[[TARGETS.index(s + "Hip") for s in "LR"]].mean(axis=0)
         np.testing.assert_allclose((out[legs] - hips) @ floor, (targets[legs] - hips) @ [0.0, 0.0, 1.0], atol=1e-12)
         last = floor
     assert max(swings) == pytest.approx(step)
