@@ -214,6 +214,25 @@ def test_a_skeleton_without_hand_and_head_joints_ends_its_forearms_and_neck_in_e
     assert np.allclose(body[:, INDEX["left_foot"]], at("foot.L"))
 
 
+
+def test_a_skeleton_without_a_neck_joint_takes_the_shoulders_midpoint():
+    """PyMO's demo walk: Spine -> Head and Spine -> the clavicles, no neck joint."""
+    tree = {"Hips": (None, (0, 0, 1.0)), "Spine": ("Hips", (0, 0, 0.2)), "Head": ("Spine", (0, 0, 0.4)),
+            "Head End Site": ("Head", (0, 0, 0.2))}
+    for side, sign in (("Left", 1), ("Right", -1)):
+        tree |= {
+            f"{side}Shoulder": ("Spine", (0, 0, 0.3)), f"{side}Arm": (f"{side}Shoulder", (sign * 0.18, 0, 0)),
+            f"{side}ForeArm": (f"{side}Arm", (sign * 0.3, 0, 0)), f"{side}Hand": (f"{side}ForeArm", (sign * 0.25, 0, 0)),
+            f"{side}UpLeg": ("Hips", (sign * 0.1, 0, 0)), f"{side}Leg": (f"{side}UpLeg", (0, 0, -0.45)),
+            f"{side}Foot": (f"{side}Leg", (0, 0, -0.42)),
+        }
+    names, parents, positions = _tree_positions(tree)
+    body, _ = canonical(Path("test"), names, parents, positions)
+    assert np.allclose(body[:, INDEX["neck"]], [0, 0, 1.5])  # between LeftArm and RightArm
+    assert np.allclose(body[:, INDEX["torso"]], [0, 0, 1.25])  # half of hips -> Spine -> neck
+    assert np.allclose(body[:, INDEX["head"]], [0, 0, 1.7])  # the head bone's middle
+    assert np.allclose(body[:, INDEX["left_shoulder"]], positions[:, names.index("LeftArm")])
+
 def test_registry_lists_readers_with_extensions_and_descriptions():
     assert {"bvh", "amc"} <= set(FORMATS)
     for name, format in FORMATS.items():

@@ -15,12 +15,15 @@ Only the limb ends, the head and the neck are found by name; the tree gives the 
   CMU's ``LeftCollar`` or ``LHipJoint`` are skipped). So the upper arm is the parent of the elbow,
   whatever its name: the 3dsMax ``LeftShoulder`` (parent of ``LeftElbow``) is an upper arm, the
   MotionBuilder ``LeftShoulder`` (parent of ``LeftArm``) a clavicle.
-- neck: the neck joint nearest the root (the base of the neck, as the Kinect reports it);
+- neck: the neck joint nearest the root (the base of the neck, as the Kinect reports it); without
+  one, the midpoint of the shoulders, as the TRC, C3D and video readers take it (PyMO's demo walk:
+  ``Spine`` -> ``Head`` and the clavicles, no neck);
 - head: the head's centre, midway between the head joint nearest the root and its farthest
   descendant (the head-top end site); the head joint itself where that is missing or has length 0;
   without a head joint, the neck's only child on no side (the metarig's ``face``);
 - torso: the point halfway along the spine, the polyline from the hip centre through the joints
-  between the pelvis (the hips' nearest common ancestor) and the neck.
+  between the pelvis (the hips' nearest common ancestor) and the neck (without a neck joint: up to
+  the shoulders' nearest common ancestor, then to the neck).
 
 For other skeletons, an override file maps canonical joints to the file's joint names, in TOML
 (``left_hand = "Bone23"``) or JSON (``{"left_hand": "Bone23"}``). Its entries replace the rules
@@ -119,7 +122,7 @@ def canonical(
             for name in above:
                 joint = choose(f"{side}_{name}", tree.up, joint)
     choose("torso", lambda: None)  # only from the override; else computed on the spine below
-    if missing := [joint for joint in JOINTS if found[joint] is None and joint != "torso"]:
+    if missing := [joint for joint in JOINTS if found[joint] is None and joint not in ("torso", "neck")]:
         sample = ", ".join(names[:12]) + (", ..." if len(names) > 12 else "")
         raise InputError(
             source,
@@ -130,8 +133,12 @@ def canonical(
     track = {joint: positions[:, index] for joint, index in found.items() if index is not None}
     if (head_end := tree.farthest_below(found["head"])) is not None:
         track["head"] = (track["head"] + positions[:, head_end]) / 2
+    top = found["neck"]
+    if top is None:
+        track["neck"] = (track["left_shoulder"] + track["right_shoulder"]) / 2
+        top = tree.common(found["left_shoulder"], found["right_shoulder"])
     if "torso" not in track:
-        track["torso"] = tree.spine_middle(source, found["left_hip"], found["right_hip"], found["neck"])
+        track["torso"] = tree.spine_middle(source, found["left_hip"], found["right_hip"], top, track["neck"])
     feet = [j for ankle in (found["left_foot"], found["right_foot"]) for j in (ankle, *tree.below(ankle))]
     return np.stack([track[joint] for joint in JOINTS], axis=1), positions[:, feet]
 
@@ -196,15 +203,25 @@ class _Tree:
         """The descendant of ``joint`` farthest from it, or None without descendants."""
         return max(self.below(joint), key=lambda k: self.distance(joint, k), default=None)
 
-    def spine_middle(self, source: Path, left_hip: int, right_hip: int, neck: int) -> np.ndarray:
-        """The point (N, 3) halfway along the polyline from the hip centre up the spine to the neck."""
-        path = [neck]
+    def common(self, a: int, b: int) -> int:
+        """The nearest common ancestor of joints ``a`` and ``b`` (one of them if it is the other's)."""
+        while a >= 0 and b != a and b not in self.below(a):
+            a = self.parents[a]
+        return a
+
+    def spine_middle(self, source: Path, left_hip: int, right_hip: int, top: int, neck: np.ndarray) -> np.ndarray:
+        """The point (N, 3) halfway along the polyline from the hip centre up the spine through the joint
+        ``top`` (the neck, or what the shoulders hang from) to the ``neck`` (N, 3)."""
+        path = [top]
         while path[-1] >= 0 and not {left_hip, right_hip} <= {path[-1], *self.below(path[-1])}:
             path.append(self.parents[path[-1]])
         if path[-1] < 0:
-            raise InputError(source, "the neck joint is not above the hips in the joint tree")
+            raise InputError(source, "the neck is not above the hips in the joint tree")
         hips = (self.positions[:, left_hip] + self.positions[:, right_hip]) / 2
-        chain = np.concatenate([hips[:, None], self.positions[:, path[-2::-1]]], axis=1)  # (N, K, 3)
+        spine = [self.positions[:, j] for j in path[-2::-1]]
+        if not spine or not np.array_equal(spine[-1], neck):  # a neck joint ends the path itself
+            spine.append(neck)
+        chain = np.stack([hips, *spine], axis=1)  # (N, K, 3)
         arc = np.concatenate([[0.0], np.cumsum(np.median(np.linalg.norm(np.diff(chain, axis=1), axis=-1), axis=0))])
         weights = [np.interp(arc[-1] / 2, arc, one) for one in np.eye(len(arc))]
         return np.einsum("k,nkd->nd", weights, chain)
