@@ -126,6 +126,14 @@ def test_units_and_up_axis(shared_mocap, tmp_path):
     assert np.allclose(read_motion(path, rate=30).times, np.arange(100) / 30)
 
 
+def test_rows_ending_in_a_tab(shared_mocap, tmp_path):
+    """OpenSim's example files (opensim-models' subject01_walk1.trc) end every row with a tab."""
+    path = shared_mocap / BALANCING
+    tabbed = tmp_path / "tabbed.trc"
+    tabbed.write_text("".join(line + "\t" * (k >= 5) + "\n" for k, line in enumerate(path.read_text().splitlines())))
+    assert np.allclose(read_motion(tabbed).positions, read_once(path).positions, equal_nan=True)
+
+
 def test_renamed_keypoints_need_a_names_file(shared_mocap, tmp_path):
     path = shared_mocap / STATIC
     text = path.read_text()

@@ -89,7 +89,7 @@ def _row(path: Path, number: int, words: list[str], width: int) -> list[float]:
     if len(words) > width and any(word.strip() for word in words[width:]):
         raise InputError(path, f"line {number}: {len(words)} fields, more than the {width} of the header")
     try:
-        return [float(word) if word.strip() else np.nan for word in words] + [np.nan] * (width - len(words[:width]))
+        return [float(word) if word.strip() else np.nan for word in words[:width]] + [np.nan] * (width - len(words))
     except ValueError:
         raise InputError(path, f"line {number}: a field is not a number") from None
 
