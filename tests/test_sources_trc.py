@@ -123,6 +123,9 @@ def test_units_and_up_axis(shared_mocap, tmp_path):
     assert np.allclose(read_motion(z_up).positions, expected, equal_nan=True)
     lying = read_motion(z_up, up="y", clean=False).positions  # told y: the person lies along -y
     assert np.nanmedian(lying[:, INDEX["head"], 1] - lying[:, INDEX["left_foot"], 1]) < -1.0
+    y_down = write_trc(tmp_path / "y_down.trc", labels, frames, positions * [1, -1, -1])  # a camera's axes
+    assert np.allclose(read_motion(y_down).positions, expected, equal_nan=True)
+    assert np.allclose(read_motion(y_down, up="-y").positions, expected, equal_nan=True)
     assert np.allclose(read_motion(path, rate=30).times, np.arange(100) / 30)
 
 

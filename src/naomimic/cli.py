@@ -34,7 +34,7 @@ def source_arguments() -> argparse.ArgumentParser:
     p.add_argument("--skeleton", type=Path, help="ASF skeleton for an AMC file (default: found beside it)")
     p.add_argument("--names", type=Path, help="joint-name override file for unknown skeletons")
     p.add_argument("--units", choices=("m", "cm", "mm", "inch", "cmu"), help="override length-unit detection")
-    p.add_argument("--up", choices=("y", "z"), help="override up-axis detection")
+    p.add_argument("--up", choices=("y", "z", "-y", "-z"), help="override up-axis detection (--up=-y: y points down)")
     return p
 
 

@@ -82,7 +82,7 @@ def read_motion(
 
     ``format``: a key of `FORMATS`, else detected. ``skeleton``: the ASF of an AMC, else found
     beside it. ``names``: a joint-name override file (see `names`). ``units`` (m, cm, mm, inch,
-    cmu), ``up`` (y, z) and ``rate`` (Hz) override what the file says or the reader detects.
+    cmu), ``up`` (y, z, -y, -z) and ``rate`` (Hz) override what the file says or the reader detects.
     ``clean=False`` skips `cleanup.clean` (whose `cleanup.Report` ``cleanup.clean(skeleton)`` gives).
     Bad input raises `InputError`.
     """

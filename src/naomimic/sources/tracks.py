@@ -5,9 +5,10 @@ the file's units and axes, computed for tree formats by `forward_kinematics`. `t
 finds the 15 canonical joints (`names`) and `normalise` turns the up axis to z, scales to metres
 and puts the floor at z = 0:
 
-- **up axis**: y or z, whichever the head is higher along above the ankles, on average over the clip.
-  A y-up file is turned by the proper rotation (x, y, z) -> (x, -z, y), keeping handedness, so the
-  person's left stays on the left.
+- **up axis**: y, z, -y or -z, whichever the head is highest along above the ankles, on average over
+  the clip (-y: a camera's frame, y down, as video-to-BVH tools such as TRAM export it). The file is
+  turned by the proper rotation about x that takes that axis to z ((x, y, z) -> (x, -z, y) for y
+  up), keeping handedness, so the person's left stays on the left.
 - **units**: the file's own statement where it has one (ASF ``:units length``) and it gives a
   plausible person; otherwise the unit of `UNITS` that makes the person's stature nearest
   1.7 m (the candidates are at least 2.2x apart, so this only needs the size to within ~+-40 %).
@@ -36,7 +37,7 @@ from naomimic.sources import names
 
 # Metres per unit of the `units` options.
 UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "inch": 0.0254, "cmu": 0.0254 / 0.45}
-UPS = ("y", "z")
+UPS = ("y", "z", "-y", "-z")
 STATURE = 1.7  # m, the typical adult the unit detection aims at
 PLAUSIBLE_STATURE = (0.5, 3.0)  # m
 SPAN = 0.936 - 0.039  # of the stature, from the ankle to the head centre
@@ -140,20 +141,22 @@ def normalise(
 
 
 def _up(source: Path, body: np.ndarray, up: str | None) -> str:
-    """The up axis: the option, else y or z, whichever the head is higher along above the ankles."""
+    """The up axis: the option, else that of `UPS` the head is highest along above the ankles."""
     if up is not None:
         if up not in UPS:
             raise InputError(source, f"up axis {up!r} is not one of {', '.join(UPS)}")
         return up
     rise = np.mean(body[:, INDEX["head"]] - (body[:, INDEX["left_foot"]] + body[:, INDEX["right_foot"]]) / 2, axis=0)
-    if max(rise[1], rise[2]) <= 0:
+    heights = {"y": rise[1], "z": rise[2], "-y": -rise[1], "-z": -rise[2]}
+    if not max(heights.values()) > 0:
         raise InputError(source, "cannot tell the up axis (the head is not above the feet along y or z); give up=")
-    return "y" if rise[1] > rise[2] else "z"
+    return max(heights, key=heights.get)
 
 
 def _z_up(up: str) -> np.ndarray:
-    """The proper rotation taking the ``up`` axis to z: y up maps (x, y, z) to (x, -z, y)."""
-    return np.eye(3) if up == "z" else np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])
+    """The proper rotation about x taking the ``up`` axis to z: y up maps (x, y, z) to (x, -z, y)."""
+    c, s = {"z": (1, 0), "y": (0, 1), "-z": (-1, 0), "-y": (0, -1)}[up]  # cos, sin of the turn about x
+    return np.array([[1.0, 0, 0], [0, c, -s], [0, s, c]])
 
 
 def _metres_per_unit(source: Path, body: np.ndarray, declared: float | None, units: str | None) -> float:
