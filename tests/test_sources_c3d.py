@@ -18,6 +18,7 @@ from naomimic.errors import InputError
 from naomimic.human.skeleton import INDEX, JOINTS, Skeleton
 from naomimic.pipeline import retarget
 from naomimic.sources import c3d, read_motion
+from naomimic.sources.markers import joint_centres
 from naomimic.sources.builtin import builtin_motion
 
 TREADMILL = "c3d/treadmill_events.c3d"
@@ -80,9 +81,8 @@ def test_left_is_on_the_persons_left(treadmill):
     assert np.median(cos) > 0.9
 
 
-class _WithoutLegLengths(c3d._Subject):
-    def get(self, name: str) -> float | None:
-        return None if name.endswith("LegLength") else super().get(name)
+def _without_leg_lengths(measure):
+    return lambda name: None if name.endswith("LegLength") else measure(name)
 
 
 def test_joint_centre_rules_reproduce_plug_in_gait(treadmill):
@@ -98,11 +98,12 @@ def test_joint_centre_rules_reproduce_plug_in_gait(treadmill):
     def error(body: np.ndarray, name: str) -> float:
         return float(np.max(np.linalg.norm(body[:, INDEX[name]] - modelled[name], axis=-1)))
 
-    davis, _ = c3d._joints(path, plain, c3d._Subject(reader), {})
-    bell, _ = c3d._joints(path, plain, _WithoutLegLengths(reader), {})
+    measure = c3d.measurements(reader)
+    davis, _ = joint_centres(path, plain, measure, {})
+    bell, _ = joint_centres(path, plain, _without_leg_lengths(measure), {})
     lateral_only = {label: track for label, track in markers.items()  # Plug-in Gait's hips, no medial markers
                     if not label.endswith(("FEO", "TIO")) and label not in ("LMEK", "RMEK", "LMM", "RMM")}
-    chord, _ = c3d._joints(path, lateral_only, c3d._Subject(reader), {})
+    chord, _ = joint_centres(path, lateral_only, measure, {})
     for side in ("left", "right"):
         assert error(davis, f"{side}_hip") < 0.005 and error(bell, f"{side}_hip") < 0.05
         assert error(davis, f"{side}_knee") < 0.05 and error(davis, f"{side}_foot") < 0.05

@@ -41,8 +41,8 @@ import numpy as np
 from naomimic.errors import InputError
 from naomimic.human.skeleton import Skeleton
 from naomimic.sources import names
-from naomimic.sources.tracks import Options, frame_times, read_text
-from naomimic.sources.trc import finish, keypoints, unit, valid, with_defaults
+from naomimic.sources.tracks import Options, frame_times, read_text, unit
+from naomimic.sources.trc import finish, keypoints, valid, with_defaults
 
 JOINTS = (
     "SpineBase", "SpineMid", "Neck", "Head", "ShoulderLeft", "ElbowLeft", "WristLeft", "HandLeft",

@@ -186,3 +186,19 @@ def _stature(body: np.ndarray) -> float:
     hips = (body[:, INDEX["left_hip"]] + body[:, INDEX["right_hip"]]) / 2
     trunk = np.linalg.norm(body[:, INDEX["torso"]] - hips, axis=-1) + length("torso", "neck", "head")
     return float(np.median(legs + trunk)) / SPAN
+
+
+def midpoint(a: np.ndarray | None, b: np.ndarray | None) -> np.ndarray | None:
+    """The midpoint of two tracks, None if one is."""
+    return None if a is None or b is None else (a + b) / 2
+
+
+def first(*tracks: np.ndarray | None) -> np.ndarray | None:
+    """The first track that is not None."""
+    return next((track for track in tracks if track is not None), None)
+
+
+def unit(v: np.ndarray) -> np.ndarray:
+    """Vectors (..., 3) scaled to length 1 (NaN for zero ones)."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return v / np.linalg.norm(v, axis=-1, keepdims=True)

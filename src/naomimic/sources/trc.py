@@ -36,7 +36,7 @@ import numpy as np
 from naomimic.errors import InputError
 from naomimic.human.skeleton import INDEX, JOINTS, Skeleton
 from naomimic.sources import names
-from naomimic.sources.tracks import UNITS, Options, frame_times, normalise, read_text
+from naomimic.sources.tracks import UNITS, Options, first, frame_times, midpoint, normalise, read_text
 
 LIMB_KEYS = {"shoulder": ("shoulder",), "elbow": ("elbow",), "hand": ("wrist", "hand"),
              "hip": ("hip",), "knee": ("knee",), "foot": ("ankle", "foot")}
@@ -139,21 +139,6 @@ def keypoints(
     ]
     return np.stack([track[joint] for joint in JOINTS], axis=1), np.stack(feet, axis=1)
 
-
-def midpoint(a: np.ndarray | None, b: np.ndarray | None) -> np.ndarray | None:
-    """The midpoint of two tracks, None if one is."""
-    return None if a is None or b is None else (a + b) / 2
-
-
-def first(*tracks: np.ndarray | None) -> np.ndarray | None:
-    """The first track that is not None."""
-    return next((track for track in tracks if track is not None), None)
-
-
-def unit(v: np.ndarray) -> np.ndarray:
-    """Vectors (..., 3) scaled to length 1 (NaN for zero ones)."""
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
 def finish(
