@@ -13,7 +13,7 @@ import pytest
 from naomimic.errors import InputError
 from naomimic.human.skeleton import INDEX, Skeleton
 from naomimic.pipeline import retarget
-from naomimic.sources import read_motion, trc
+from naomimic.sources import c3d, read_motion, trc
 
 BALANCING = "pose2sim/S00_P00_T01_BalancingTrial_0-100.trc"
 STATIC = "pose2sim/S00_P00_T00_StaticTrial_0-12_filt_butterworth.trc"
@@ -135,6 +135,17 @@ def test_rows_ending_in_a_tab(shared_mocap, tmp_path):
     tabbed = tmp_path / "tabbed.trc"
     tabbed.write_text("".join(line + "\t" * (k >= 5) + "\n" for k, line in enumerate(path.read_text().splitlines())))
     assert np.allclose(read_motion(tabbed).positions, read_once(path).positions, equal_nan=True)
+
+
+def test_a_marker_set_follows_the_c3d_rules(shared_mocap, tmp_path):
+    """The treadmill C3D's Plug-in Gait markers written as a TRC (mm, z up, no head markers): the same
+    skeleton as from the C3D."""
+    path = shared_mocap / "c3d/treadmill_events.c3d"
+    _, markers = c3d.load(path)
+    labels = list(markers)
+    positions = 1000 * np.stack([markers[label] for label in labels], axis=1)
+    converted = write_trc(tmp_path / "markers.trc", labels, np.arange(1, len(positions) + 1), positions, 100.0, "mm")
+    assert np.allclose(read_motion(converted).positions, read_motion(path).positions, equal_nan=True)
 
 
 def test_renamed_keypoints_need_a_names_file(shared_mocap, tmp_path):

@@ -141,12 +141,14 @@ def normalise(
 
 
 def _up(source: Path, body: np.ndarray, up: str | None) -> str:
-    """The up axis: the option, else that of `UPS` the head is highest along above the ankles."""
+    """The up axis: the option, else that of `UPS` the head (the neck if the head is never seen: a
+    marker set without head markers) is highest along above the ankles."""
     if up is not None:
         if up not in UPS:
             raise InputError(source, f"up axis {up!r} is not one of {', '.join(UPS)}")
         return up
-    rise = np.mean(body[:, INDEX["head"]] - (body[:, INDEX["left_foot"]] + body[:, INDEX["right_foot"]]) / 2, axis=0)
+    top = body[:, INDEX["neck"] if np.isnan(body[:, INDEX["head"]]).all() else INDEX["head"]]
+    rise = np.mean(top - (body[:, INDEX["left_foot"]] + body[:, INDEX["right_foot"]]) / 2, axis=0)
     heights = {"y": rise[1], "z": rise[2], "-y": -rise[1], "-z": -rise[2]}
     if not max(heights.values()) > 0:
         raise InputError(source, "cannot tell the up axis (the head is not above the feet along y or z); give up=")

@@ -20,6 +20,10 @@ joint is found by name, and the names file may name any keypoint:
   else the ears' midpoint, else the nose;
 - torso: the midpoint of the hip centre and the neck.
 
+Points that are not keypoints by these rules may be a marker set: with the header's ``Units``, they
+follow the C3D rules of `markers` (Plug-in Gait names: ``LASI``, ``LKNE``, ``LANK`` ...; no subject
+measurements, so Bell's hips where the file has no modelled centres).
+
 Foot points for the floor: the ankles and the keypoints of a side named toe, heel or foot
 (``LBigToe``, ``LHeel``, ``left_foot_index``). `keypoints` and `finish` serve the other point
 formats too (Kinect, C3D).
@@ -36,6 +40,7 @@ import numpy as np
 from naomimic.errors import InputError
 from naomimic.human.skeleton import INDEX, JOINTS, Skeleton
 from naomimic.sources import names
+from naomimic.sources.markers import joint_centres, key
 from naomimic.sources.tracks import UNITS, Options, first, frame_times, midpoint, normalise, read_text
 
 LIMB_KEYS = {"shoulder": ("shoulder",), "elbow": ("elbow",), "hand": ("wrist", "hand"),
@@ -70,10 +75,31 @@ def read(path: Path, options: Options) -> Skeleton:
     rate = options.rate or _number(header.get("DataRate", ""))
     if rate is None:
         raise InputError(path, "no DataRate in the header; give rate=")
-    unit = header.get("Units", "").strip().lower()
+    declared = UNITS.get(header.get("Units", "").strip().lower())
     override = names.load_override(options.names) if options.names else None
-    body, feet = keypoints(path, labels, positions, override)
-    return finish(path, frame_times(path, frames, rate), body, feet, UNITS.get(unit), options)
+    try:
+        body, feet = keypoints(path, labels, positions, override)
+    except InputError as unnamed:  # not keypoints: a marker set, whose rules work in metres
+        metres = UNITS[options.units] if options.units else declared
+        if metres is None:
+            raise
+        body, feet = _marker_set(path, labels, positions * metres, override, unnamed)
+        declared, options = 1.0, replace(options, units="m")
+    return finish(path, frame_times(path, frames, rate), body, feet, declared, options)
+
+
+def _marker_set(source: Path, labels: Sequence[str], positions: np.ndarray, override: Mapping[str, str] | None,
+                unnamed: InputError) -> tuple[np.ndarray, np.ndarray]:
+    """The joint centres of markers (``positions`` (N, M, 3) in metres) by the rules of `markers`, without
+    the subject's measurements; refused: the keypoints' error ``unnamed`` and this one's."""
+    points: dict[str, np.ndarray] = {}
+    for k, label in enumerate(labels):
+        points.setdefault(key(label), positions[:, k])
+    try:
+        return joint_centres(source, points, lambda name: None, override or {})
+    except InputError as error:
+        markers = error.problem.split(" (")[0]  # "no markers for JOINTS", without the labels listed already
+        raise InputError(source, f"{unnamed.problem}; nor are they a Plug-in Gait-style marker set ({markers})") from None
 
 
 def _number(text: str) -> float | None:
@@ -157,8 +183,10 @@ def finish(
     feet = feet[:, ~np.isnan(feet).any(axis=(0, 2))]
     if not feet.shape[1]:
         raise InputError(source, "the feet are never seen (no floor)")
-    if options.up is None and np.isnan(filled[:, [INDEX["head"], INDEX["left_foot"], INDEX["right_foot"]]]).any():
-        raise InputError(source, "the head or a foot is never seen, so the up axis is unknown; give up=")
+    seen = ~np.isnan(filled[0, :, 0])
+    if options.up is None and not (seen[INDEX["left_foot"]] and seen[INDEX["right_foot"]]
+                                   and (seen[INDEX["head"]] or seen[INDEX["neck"]])):
+        raise InputError(source, "the head (or neck) or a foot is never seen, so the up axis is unknown; give up=")
     with np.errstate(invalid="ignore", over="ignore"):
         skeleton = normalise(source, times, filled, feet, metres_per_unit, options)
     skeleton.positions[np.isnan(body)] = np.nan
