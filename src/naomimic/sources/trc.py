@@ -40,7 +40,7 @@ import numpy as np
 from naomimic.errors import InputError
 from naomimic.human.skeleton import INDEX, JOINTS, Skeleton
 from naomimic.sources import names
-from naomimic.sources.markers import joint_centres, key
+from naomimic.sources import markers
 from naomimic.sources.tracks import UNITS, Options, first, frame_times, midpoint, normalise, read_text
 
 LIMB_KEYS = {"shoulder": ("shoulder",), "elbow": ("elbow",), "hand": ("wrist", "hand"),
@@ -94,12 +94,12 @@ def _marker_set(source: Path, labels: Sequence[str], positions: np.ndarray, over
     the subject's measurements; refused: the keypoints' error ``unnamed`` and this one's."""
     points: dict[str, np.ndarray] = {}
     for k, label in enumerate(labels):
-        points.setdefault(key(label), positions[:, k])
+        points.setdefault(markers.key(label), positions[:, k])
     try:
-        return joint_centres(source, points, lambda name: None, override or {})
+        return markers.joint_centres(source, points, lambda name: None, override or {})
     except InputError as error:
-        markers = error.problem.split(" (")[0]  # "no markers for JOINTS", without the labels listed already
-        raise InputError(source, f"{unnamed.problem}; nor are they a Plug-in Gait-style marker set ({markers})") from None
+        missing = error.problem.split(" (")[0]  # "no markers for JOINTS", without the labels listed already
+        raise InputError(source, f"{unnamed.problem}; nor are they a Plug-in Gait-style marker set ({missing})") from None
 
 
 def _number(text: str) -> float | None:
