@@ -233,6 +233,31 @@ def test_a_skeleton_without_a_neck_joint_takes_the_shoulders_midpoint():
     assert np.allclose(body[:, INDEX["head"]], [0, 0, 1.7])  # the head bone's middle
     assert np.allclose(body[:, INDEX["left_shoulder"]], positions[:, names.index("LeftArm")])
 
+
+def test_ik_bones_beside_the_limbs_are_not_limbs():
+    """Unreal's mannequin: ik_foot_l and ik_hand_l, targets hung from the root, are nearer the root than
+    foot_l and hand_l."""
+    tree = {"root": (None, (0, 0, 0)), "pelvis": ("root", (0, 0, 1.0)), "spine_01": ("pelvis", (0, 0, 0.25)),
+            "neck_01": ("spine_01", (0, 0, 0.25)), "head": ("neck_01", (0, 0, 0.1)),
+            "ik_foot_root": ("root", (0, 0, 0)), "ik_hand_root": ("root", (0, 0, 0)),
+            "ik_hand_gun": ("ik_hand_root", (0, 0, 1.2))}
+    for side, sign in (("l", 1), ("r", -1)):
+        tree |= {
+            f"clavicle_{side}": ("spine_01", (sign * 0.03, 0, 0.2)),
+            f"upperarm_{side}": (f"clavicle_{side}", (sign * 0.15, 0, 0)),
+            f"lowerarm_{side}": (f"upperarm_{side}", (sign * 0.3, 0, 0)),
+            f"hand_{side}": (f"lowerarm_{side}", (sign * 0.25, 0, 0)),
+            f"thigh_{side}": ("pelvis", (sign * 0.1, 0, 0)), f"calf_{side}": (f"thigh_{side}", (0, 0, -0.45)),
+            f"foot_{side}": (f"calf_{side}", (0, 0, -0.42)), f"ball_{side}": (f"foot_{side}", (0.12, 0, -0.07)),
+            f"ik_foot_{side}": ("ik_foot_root", (sign * 0.1, 0, 0.13)),
+            f"ik_hand_{side}": ("ik_hand_gun", (sign * 0.5, 0, 0)),
+        }
+    names, parents, positions = _tree_positions(tree)
+    body, _ = canonical(Path("test"), names, parents, positions)
+    for joint, name in (("left_hand", "hand_l"), ("right_elbow", "lowerarm_r"), ("left_shoulder", "upperarm_l"),
+                        ("right_foot", "foot_r"), ("left_knee", "calf_l"), ("left_hip", "thigh_l")):
+        assert np.allclose(body[:, INDEX[joint]], positions[:, names.index(name)]), joint
+
 def test_registry_lists_readers_with_extensions_and_descriptions():
     assert {"bvh", "amc"} <= set(FORMATS)
     for name, format in FORMATS.items():

@@ -3,7 +3,7 @@
 A joint name is split into lower-case words (at camelCase, digits, ``_ . - :`` and spaces; a
 namespace such as ``mixamorig:`` is dropped). Its side is a word left/l/right/r (``LeftArm``,
 ``Hand_L``, ``Bip01 L Hand``, ``HandLeft``) or an l/r glued to a limb word (``lfemur``, ``rhand``);
-the other words, joined, are its part. Helpers (a word end, site, nub, roll or twist) never match.
+the other words, joined, are its part. Helpers (a word end, site, nub, roll, twist or ik) never match.
 Only the limb ends, the head and the neck are found by name; the tree gives the rest:
 
 - hand (= wrist) / foot (= ankle): the joint nearest the root on that side whose part contains
@@ -49,7 +49,7 @@ LIMB_WORDS = (
     "finger", "thumb", "leg", "upleg", "thigh", "femur", "hip", "knee", "shin", "tibia", "calf", "foot",
     "ankle", "toe", "heel",
 )
-HELPERS = {"end", "site", "nub", "roll", "twist"}
+HELPERS = {"end", "site", "nub", "roll", "twist", "ik"}  # ik: the targets beside a rig's limbs (Unreal's ik_foot_l)
 # per limb end: its names, the joints found above it, and the names of the segment it ends
 LIMBS = {"hand": (("hand", "wrist"), ("elbow", "shoulder"), ("forearm", "lowerarm", "radius")),
          "foot": (("foot", "ankle"), ("knee", "hip"), ("shin", "lowerleg", "calf", "tibia"))}
