@@ -18,7 +18,7 @@ from naomimic.errors import InputError
 from naomimic.human.skeleton import INDEX, JOINTS, Skeleton
 from naomimic.pipeline import retarget
 from naomimic.sources import c3d, read_motion
-from naomimic.sources.markers import joint_centres
+from naomimic.sources.markers import joint_centres, key
 from naomimic.sources.builtin import builtin_motion
 
 TREADMILL = "c3d/treadmill_events.c3d"
@@ -109,6 +109,21 @@ def test_joint_centre_rules_reproduce_plug_in_gait(treadmill):
         assert error(davis, f"{side}_knee") < 0.05 and error(davis, f"{side}_foot") < 0.05
         assert error(chord, f"{side}_knee") < 0.001 and error(chord, f"{side}_foot") < 0.001
 
+
+def test_anatomical_landmark_names_map_alike(treadmill):
+    """The treadmill's landmarks under the IOR / CAST names of Qualisys' marker sets (L_IAS, L_FLE,
+    L_FAL ...) give the joints they give under this file's names."""
+    path, _ = treadmill
+    _, markers = c3d.load(path)
+    cast = {"ASIS": "_IAS", "PSIS": "_IPS", "LEK": "_FLE", "MEK": "_FME", "LM": "_FAL", "MM": "_TAM", "HEE": "_FCC",
+            "MT2": "_FM2", "MT5": "_FM5"}
+    ours = {s + name: markers[s + name] for s in "LR" for name in cast} | {"C7": markers["C7"], "JN": markers["JN"]}
+    renamed = {key(s + new): markers[s + name] for s in "LR" for name, new in cast.items()}
+    renamed |= {"CV7": markers["C7"], "SJN": markers["JN"]}
+    expected, _ = joint_centres(path, ours, lambda name: None, {})
+    got, _ = joint_centres(path, renamed, lambda name: None, {})
+    assert np.isfinite(expected[:, [INDEX["left_knee"], INDEX["right_foot"], INDEX["neck"]]]).all()
+    assert np.allclose(got, expected, equal_nan=True)
 
 def test_overrides(treadmill, tmp_path):
     path, skeleton = treadmill

@@ -17,7 +17,7 @@ canonical joints to labels, which then take that point as the joint (e.g. ``left
    hjc = (C cos(theta) sin(beta) - d cos(beta), +-(w/2 - C sin(theta)), -C cos(theta) cos(beta) - d sin(beta)),
    w the inter-ASIS width; without it by Bell et al. (1990): (-0.19 w, +-0.36 w, -0.30 w);
 3. knees, ankles, elbows: the midpoint of the lateral and medial markers (``LKNE``/``LKNM``,
-   ``LANK``/``LMED``, ``LELB``/``LMEL`` and the ISB-style names below); else Plug-in Gait's chord
+   ``LANK``/``LMED``, ``LELB``/``LMEL``, the other names of `LATERAL` and `MEDIAL`); else Plug-in Gait's chord
    function with the thigh (``LTHI``) or tibia (``LTIB``) wand: the centre J lies in the plane of
    the proximal joint centre P, the wand and the lateral marker M, at r = width / 2 + marker radius
    from M with P - J at right angles to M - J: J = M + r (cos(a) u + sin(a) v), cos(a) = r / |P - M|,
@@ -27,6 +27,12 @@ canonical joints to labels, which then take that point as the joint (e.g. ``left
    midpoint of ``LWRA`` and ``LWRB``; head: the mean of ``LFHD RFHD LBHD RBHD`` present; neck: the
    midpoint of ``C7`` and ``CLAV`` (or ``JN``), else of the shoulders; torso: the midpoint of the hip
    centre and the neck.
+
+Besides Plug-in Gait's names, the anatomical landmark names of the IOR / CAST protocols (Cappozzo et
+al. 1995; Van Sint Jan 2007), as Qualisys' and Visual3D's marker sets label them (``L_IAS``): ``IAS``
+``IPS`` (ASIS, PSIS), ``FLE FME`` (femoral epicondyles), ``FAL TAM`` (malleoli), ``HLE HME`` (humeral
+epicondyles), ``SAE`` (acromion), ``RSP USP`` (radial and ulnar styloids), ``CV7`` and ``SJN`` (the
+7th cervical vertebra, the jugular notch), ``FCC FM1 FM2 FM5`` (calcaneus, metatarsal heads).
 
 Without shoulder markers (a legs-and-trunk marker set), the shoulders are placed beside the neck,
 half the biacromial breadth (0.259 H, H = leg length / 0.491; Winter 2009) along the pelvis's left
@@ -50,14 +56,19 @@ from naomimic.sources.tracks import first, midpoint, unit
 
 MODELLED = {"hip": ("HJC", "FEP"), "knee": ("KJC", "FEO"), "foot": ("AJC", "TIO"),
             "shoulder": ("SJC", "CLO"), "elbow": ("EJC", "HUO"), "hand": ("WJC", "RAO")}
-LATERAL = {"knee": ("KNE", "LEK", "LFE"), "foot": ("ANK", "LM", "LMAL"), "elbow": ("ELB", "LEL", "LHE")}
-MEDIAL = {"knee": ("KNM", "MEK", "MFE", "KNEM"), "foot": ("MED", "MM", "MMAL", "ANKM"), "elbow": ("MEL", "MHE", "ELBM")}
+LATERAL = {"knee": ("KNE", "LEK", "LFE", "FLE"), "foot": ("ANK", "LM", "LMAL", "FAL"),
+           "elbow": ("ELB", "LEL", "LHE", "HLE")}
+MEDIAL = {"knee": ("KNM", "MEK", "MFE", "KNEM", "FME"), "foot": ("MED", "MM", "MMAL", "ANKM", "TAM"),
+          "elbow": ("MEL", "MHE", "ELBM", "HME")}
 WANDS = {"knee": ("THI",), "foot": ("TIB",)}
 WIDTHS = {"knee": ("KneeWidth", 0.100), "foot": ("AnkleWidth", 0.070)}  # measurement, default (m)
 MARKER_DIAMETER = 0.014  # m
-ASIS, PSIS = ("ASI", "ASIS"), ("PSI", "PSIS")
+ASIS, PSIS = ("ASI", "ASIS", "IAS"), ("PSI", "PSIS", "IPS")
+ACROMION = ("SHO", "SAE")
+WRIST = (("WRA", "WRB"), ("RSP", "USP"))  # pairs across the wrist: radial and ulnar
+C7, STERNUM = ("C7", "CV7"), ("CLAV", "JN", "SJN")
 HEAD = ("LFHD", "RFHD", "LBHD", "RBHD")
-FOOT = ("TOE", "HEE", "MT1", "MT2", "MT5")
+FOOT = ("TOE", "HEE", "MT1", "MT2", "MT5", "FCC", "FM1", "FM2", "FM5")
 DAVIS_THETA, DAVIS_BETA = 0.5, 0.314  # rad
 BELL = (-0.19, 0.36, -0.30)  # hip centre (forward, lateral, up) in inter-ASIS widths
 BIACROMIAL, LEG = 0.259, 0.530 - 0.039  # of the stature: shoulder breadth; hip to ankle height (Winter)
@@ -107,13 +118,13 @@ def joint_centres(
         take(f"{side}_hip", side_marker(s, MODELLED["hip"]), hips[side])
         take(f"{side}_knee", *centre(s, "knee", joint[f"{side}_hip"]))
         take(f"{side}_foot", *centre(s, "foot", joint[f"{side}_knee"]))
-        take(f"{side}_shoulder", side_marker(s, MODELLED["shoulder"]), marker(s + "SHO"))
+        take(f"{side}_shoulder", side_marker(s, MODELLED["shoulder"]), side_marker(s, ACROMION))
         take(f"{side}_elbow", *centre(s, "elbow", None))
-        take(f"{side}_hand", side_marker(s, MODELLED["hand"]), midpoint(marker(s + "WRA"), marker(s + "WRB")),
-             marker(s + "WRA", s + "WRB"))
+        take(f"{side}_hand", side_marker(s, MODELLED["hand"]),
+             *(midpoint(marker(s + a), marker(s + b)) for a, b in WRIST), side_marker(s, sum(WRIST, ())))
     head = [markers[label] for label in HEAD if label in markers]
     take("head", np.mean(head, axis=0) if head else None)
-    take("neck", midpoint(marker("C7"), marker("CLAV", "JN")), midpoint(joint["left_shoulder"], joint["right_shoulder"]))
+    take("neck", midpoint(marker(*C7), marker(*STERNUM)), midpoint(joint["left_shoulder"], joint["right_shoulder"]))
     hip_centre = midpoint(joint["left_hip"], joint["right_hip"])
     take("torso", midpoint(hip_centre, joint["neck"]))
     required = [f"{side}_{name}" for side in SIDES for name in ("hip", "knee", "foot")] + ["neck"]
