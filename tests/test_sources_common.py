@@ -222,7 +222,8 @@ def test_a_skeleton_without_a_neck_joint_takes_the_shoulders_midpoint():
     for side, sign in (("Left", 1), ("Right", -1)):
         tree |= {
             f"{side}Shoulder": ("Spine", (0, 0, 0.3)), f"{side}Arm": (f"{side}Shoulder", (sign * 0.18, 0, 0)),
-            f"{side}ForeArm": (f"{side}Arm", (sign * 0.3, 0, 0)), f"{side}Hand": (f"{side}ForeArm", (sign * 0.25, 0, 0)),
+            f"{side}ForeArm": (f"{side}Arm", (sign * 0.3, 0, 0)),
+            f"{side}Hand": (f"{side}ForeArm", (sign * 0.25, 0, 0)),
             f"{side}UpLeg": ("Hips", (sign * 0.1, 0, 0)), f"{side}Leg": (f"{side}UpLeg", (0, 0, -0.45)),
             f"{side}Foot": (f"{side}Leg", (0, 0, -0.42)),
         }
@@ -257,6 +258,59 @@ def test_ik_bones_beside_the_limbs_are_not_limbs():
     for joint, name in (("left_hand", "hand_l"), ("right_elbow", "lowerarm_r"), ("left_shoulder", "upperarm_l"),
                         ("right_foot", "foot_r"), ("left_knee", "calf_l"), ("left_hip", "thigh_l")):
         assert np.allclose(body[:, INDEX[joint]], positions[:, names.index(name)]), joint
+
+
+# Rigs by their joint names: root, spine joints, neck, head, then per side (a function of "Left"/"Right")
+# clavicle, upper arm, forearm, hand, thigh, shin, foot, toe.
+def _words(*names: str):
+    return lambda side: [name.format(side=side, s=side[0], lower=side[0].lower()) for name in names]
+
+
+RIGS = {
+    "Daz / Second Life": ("hip", ["abdomen", "chest"], "neck", "head",
+                          _words("{lower}Collar", "{lower}Shldr", "{lower}ForeArm", "{lower}Hand", "{lower}Thigh",
+                                 "{lower}Shin", "{lower}Foot", "{lower}Toe")),
+    "SMPL": ("pelvis", ["spine1", "spine2", "spine3"], "neck", "head",
+             lambda side: [f"{side.lower()}_{part}" for part in
+                           ("collar", "shoulder", "elbow", "wrist", "hip", "knee", "ankle", "foot")]),
+    "Xsens MVN": ("Pelvis", ["L5", "L3", "T12", "T8"], "Neck", "Head",
+                  _words("{side}Shoulder", "{side}UpperArm", "{side}ForeArm", "{side}Hand", "{side}UpperLeg",
+                         "{side}LowerLeg", "{side}Foot", "{side}Toe")),
+    "OptiTrack Motive": ("Skeleton:Hip", ["Skeleton:Ab", "Skeleton:Chest"], "Skeleton:Neck", "Skeleton:Head",
+                         _words("Skeleton:{s}Shoulder", "Skeleton:{s}UArm", "Skeleton:{s}FArm", "Skeleton:{s}Hand",
+                                "Skeleton:{s}Thigh", "Skeleton:{s}Shin", "Skeleton:{s}Foot", "Skeleton:{s}Toe")),
+    "3ds Max Biped": ("Bip01 Pelvis", ["Bip01 Spine", "Bip01 Spine1"], "Bip01 Neck", "Bip01 Head",
+                      _words("Bip01 {s} Clavicle", "Bip01 {s} UpperArm", "Bip01 {s} Forearm", "Bip01 {s} Hand",
+                             "Bip01 {s} Thigh", "Bip01 {s} Calf", "Bip01 {s} Foot", "Bip01 {s} Toe0")),
+    "MMD (English)": ("Center", ["UpperBody", "UpperBody2"], "Neck", "Head",
+                      _words("Shoulder_{s}", "Arm_{s}", "Elbow_{s}", "Wrist_{s}", "Leg_{s}", "Knee_{s}", "Ankle_{s}",
+                             "Toe_{s}")),
+}
+
+
+@pytest.mark.parametrize("rig", sorted(RIGS))
+def test_rigs_of_other_tools_map_by_their_names(rig):
+    """Each rig's upper arm, forearm and hand, thigh, shin and foot are its shoulders, elbows, hands,
+    hips, knees and feet, whatever their names."""
+    root, spine, neck, head, limbs = RIGS[rig]
+    tree = {root: (None, (0, 0, 1.0))}
+    for parent, joint in zip([root, *spine], spine):
+        tree[joint] = (parent, (0, 0, 0.15))
+    tree |= {neck: (spine[-1], (0, 0, 0.1)), head: (neck, (0, 0, 0.1)), head + " End Site": (head, (0, 0, 0.2))}
+    for side, sign in (("Left", 1), ("Right", -1)):
+        clavicle, upper, fore, hand, thigh, shin, foot, toe = limbs(side)
+        tree |= {clavicle: (spine[-1], (sign * 0.03, 0, 0.05)), upper: (clavicle, (sign * 0.15, 0, 0)),
+                 fore: (upper, (sign * 0.3, 0, 0)), hand: (fore, (sign * 0.25, 0, 0)),
+                 thigh: (root, (sign * 0.1, 0, 0)), shin: (thigh, (0, 0, -0.45)), foot: (shin, (0, 0, -0.42)),
+                 toe: (foot, (0.12, 0, -0.07))}
+    names, parents, positions = _tree_positions(tree)
+    body, _ = canonical(Path(rig), names, parents, positions)
+    for side in ("Left", "Right"):
+        _, upper, fore, hand, thigh, shin, foot, _ = limbs(side)
+        for joint, name in zip(("shoulder", "elbow", "hand", "hip", "knee", "foot"),
+                               (upper, fore, hand, thigh, shin, foot)):
+            assert np.allclose(body[:, INDEX[f"{side.lower()}_{joint}"]], positions[:, names.index(name)]), name
+    assert np.allclose(body[:, INDEX["neck"]], positions[:, names.index(neck)])
 
 def test_registry_lists_readers_with_extensions_and_descriptions():
     assert {"bvh", "amc"} <= set(FORMATS)
