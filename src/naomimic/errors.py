@@ -16,5 +16,9 @@ class InputError(Exception):
         return InputError, (self.source, self.problem)
 
 
+class UnknownJoints(InputError):
+    """Input whose joint, keypoint or marker names the rules do not know (a names file can map them)."""
+
+
 class Diverged(RuntimeError):
     """The physics diverged (MuJoCo found NaN, infinite or huge state values): the run cannot go on."""

@@ -50,7 +50,7 @@ from pathlib import Path
 
 import numpy as np
 
-from naomimic.errors import InputError
+from naomimic.errors import InputError, UnknownJoints
 from naomimic.human.skeleton import JOINTS
 from naomimic.sources.tracks import first, midpoint, unit
 
@@ -130,7 +130,7 @@ def joint_centres(
     required = [f"{side}_{name}" for side in SIDES for name in ("hip", "knee", "foot")] + ["neck"]
     if missing := [name for name in required if joint[name] is None]:
         sample = ", ".join(list(markers)[:16]) + (", ..." if len(markers) > 16 else "")
-        raise InputError(
+        raise UnknownJoints(
             source,
             f"no markers for {', '.join(missing)} (the legs, pelvis and trunk are needed; labels: {sample}); "
             "map joints to labels in a names file (TOML/JSON) given as names=",

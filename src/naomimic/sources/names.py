@@ -40,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-from naomimic.errors import InputError
+from naomimic.errors import InputError, UnknownJoints
 from naomimic.human.skeleton import JOINTS
 
 SIDES = {"left": "left", "l": "left", "right": "right", "r": "right"}
@@ -124,7 +124,7 @@ def canonical(
     choose("torso", lambda: None)  # only from the override; else computed on the spine below
     if missing := [joint for joint in JOINTS if found[joint] is None and joint not in ("torso", "neck")]:
         sample = ", ".join(names[:12]) + (", ..." if len(names) > 12 else "")
-        raise InputError(
+        raise UnknownJoints(
             source,
             f"unknown skeleton: no joint found for {', '.join(missing)} (joints: {sample}); "
             "map them in a names file (TOML/JSON, canonical joint = file joint) given as names=",

@@ -151,7 +151,7 @@ def _up(source: Path, body: np.ndarray, up: str | None) -> str:
     rise = np.mean(top - (body[:, INDEX["left_foot"]] + body[:, INDEX["right_foot"]]) / 2, axis=0)
     heights = {"y": rise[1], "z": rise[2], "-y": -rise[1], "-z": -rise[2]}
     if not max(heights.values()) > 0:
-        raise InputError(source, "cannot tell the up axis (the head is not above the feet along y or z); give up=")
+        raise InputError(source, "cannot tell the up axis (the head is not above the feet along +-y or +-z); give up=")
     return max(heights, key=heights.get)
 
 

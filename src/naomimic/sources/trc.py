@@ -37,10 +37,9 @@ from pathlib import Path
 
 import numpy as np
 
-from naomimic.errors import InputError
+from naomimic.errors import InputError, UnknownJoints
 from naomimic.human.skeleton import INDEX, JOINTS, Skeleton
-from naomimic.sources import names
-from naomimic.sources import markers
+from naomimic.sources import markers, names
 from naomimic.sources.tracks import UNITS, Options, first, frame_times, midpoint, normalise, read_text
 
 LIMB_KEYS = {"shoulder": ("shoulder",), "elbow": ("elbow",), "hand": ("wrist", "hand"),
@@ -79,7 +78,7 @@ def read(path: Path, options: Options) -> Skeleton:
     override = names.load_override(options.names) if options.names else None
     try:
         body, feet = keypoints(path, labels, positions, override)
-    except InputError as unnamed:  # not keypoints: a marker set, whose rules work in metres
+    except UnknownJoints as unnamed:  # not keypoints: a marker set, whose rules work in metres
         metres = UNITS[options.units] if options.units else declared
         if metres is None:
             raise
@@ -89,7 +88,7 @@ def read(path: Path, options: Options) -> Skeleton:
 
 
 def _marker_set(source: Path, labels: Sequence[str], positions: np.ndarray, override: Mapping[str, str] | None,
-                unnamed: InputError) -> tuple[np.ndarray, np.ndarray]:
+                unnamed: UnknownJoints) -> tuple[np.ndarray, np.ndarray]:
     """The joint centres of markers (``positions`` (N, M, 3) in metres) by the rules of `markers`, without
     the subject's measurements; refused: the keypoints' error ``unnamed`` and this one's."""
     points: dict[str, np.ndarray] = {}
@@ -97,9 +96,10 @@ def _marker_set(source: Path, labels: Sequence[str], positions: np.ndarray, over
         points.setdefault(markers.key(label), positions[:, k])
     try:
         return markers.joint_centres(source, points, lambda name: None, override or {})
-    except InputError as error:
+    except UnknownJoints as error:
         missing = error.problem.split(" (")[0]  # "no markers for JOINTS", without the labels listed already
-        raise InputError(source, f"{unnamed.problem}; nor are they a Plug-in Gait-style marker set ({missing})") from None
+        raise UnknownJoints(source,
+                            f"{unnamed.problem}; nor are they a Plug-in Gait-style marker set ({missing})") from None
 
 
 def _number(text: str) -> float | None:
@@ -155,7 +155,7 @@ def keypoints(
     choose("torso", lambda: midpoint(midpoint(track["left_hip"], track["right_hip"]), track["neck"]))
     if missing := [joint for joint in JOINTS if track[joint] is None]:
         sample = ", ".join(labels[:12]) + (", ..." if len(labels) > 12 else "")
-        raise InputError(
+        raise UnknownJoints(
             source,
             f"unknown keypoints: no point found for {', '.join(missing)} (points: {sample}); "
             "map them in a names file (TOML/JSON, canonical joint = point name) given as names=",
@@ -164,7 +164,6 @@ def keypoints(
         positions[:, k] for k, (side, part) in enumerate(parts) if side and any(word in part for word in FOOT_WORDS)
     ]
     return np.stack([track[joint] for joint in JOINTS], axis=1), np.stack(feet, axis=1)
-
 
 
 def finish(
