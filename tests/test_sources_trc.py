@@ -137,6 +137,14 @@ def test_rows_ending_in_a_tab(shared_mocap, tmp_path):
     assert np.allclose(read_motion(tabbed).positions, read_once(path).positions, equal_nan=True)
 
 
+def test_rows_separated_by_spaces(shared_mocap, tmp_path):
+    path = shared_mocap / STATIC  # every marker seen: nothing to keep blank
+    spaced = tmp_path / "spaced.trc"
+    lines = path.read_text().splitlines()
+    spaced.write_text("\n".join(lines[:5] + [line.replace("\t", " ") for line in lines[5:]]) + "\n")
+    assert np.allclose(read_motion(spaced).positions, read_once(path).positions, equal_nan=True)
+
+
 def test_a_marker_set_follows_the_c3d_rules(shared_mocap, tmp_path):
     """The treadmill C3D's Plug-in Gait markers written as a TRC (mm, z up, no head markers): the same
     skeleton as from the C3D."""

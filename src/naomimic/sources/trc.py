@@ -3,10 +3,10 @@
 A TRC file is tab-separated: ``PathFileType``; a row of header keys (``DataRate``, ``NumFrames``,
 ``NumMarkers``, ``Units`` ...) and a row of their values; ``Frame#  Time  Name1  (2 blanks)
 Name2 ...``; ``X1 Y1 Z1 X2 ...``; then one row per frame: frame number, time, then x y z of each
-marker. A blank field (or a row ending early) is a missing marker: NaN. Frame times are the frame
-numbers over ``DataRate`` (``rate=`` overrides), from 0 s; the units are the header's ``Units``
-(m, mm, cm) unless implausible for a person (then detected, see `tracks`); the up axis (y in
-OpenSim files) is detected like every format's (``up=`` overrides).
+marker (a row without tabs is split at spaces). A blank field (or a row ending early) is a missing
+marker: NaN. Frame times are the frame numbers over ``DataRate`` (``rate=`` overrides), from 0 s;
+the units are the header's ``Units`` (m, mm, cm) unless implausible for a person (then detected,
+see `tracks`); the up axis (y in OpenSim files) is detected like every format's (``up=`` overrides).
 
 Keypoints become canonical joints by the name rules of `names` (``LWrist`` -> left, wrist), with
 the same override file (``left_hand = "LWrist"``: that keypoint's track). Without a tree, every
@@ -62,7 +62,8 @@ def read(path: Path, options: Options) -> Skeleton:
     labels = [label.strip() for label in lines[3].split("\t")[2:] if label.strip()]
     if not labels:
         raise InputError(path, "no marker names in the 4th row")
-    rows = [(number, line.split("\t")) for number, line in enumerate(lines[5:], 6) if line.strip()]
+    rows = [(number, line.split("\t") if "\t" in line else line.split())  # a row without tabs: by spaces
+            for number, line in enumerate(lines[5:], 6) if line.strip()]
     if not rows:
         raise InputError(path, "no frames")
     data = np.array([_row(path, number, words, 2 + 3 * len(labels)) for number, words in rows])
