@@ -110,20 +110,32 @@ def test_joint_centre_rules_reproduce_plug_in_gait(treadmill):
         assert error(chord, f"{side}_knee") < 0.001 and error(chord, f"{side}_foot") < 0.001
 
 
-def test_anatomical_landmark_names_map_alike(treadmill):
-    """The treadmill's landmarks under the IOR / CAST names of Qualisys' marker sets (L_IAS, L_FLE,
-    L_FAL ...) give the joints they give under this file's names."""
+# The treadmill's markers (and a sacrum between its PSIS markers) under two other labs' names.
+CONVENTIONS = {
+    "IOR / CAST (Qualisys, Visual3D)": {f"{s}{ours}": f"{s}_{theirs}" for s in "LR" for ours, theirs in (
+        ("ASIS", "IAS"), ("PSIS", "IPS"), ("LEK", "FLE"), ("MEK", "FME"), ("LM", "FAL"), ("MM", "TAM"),
+        ("HEE", "FCC"), ("MT2", "FM2"), ("MT5", "FM5"))} | {"C7": "CV7", "JN": "SJN"},
+    "Helen Hayes (Motion Analysis)": {f"{s}{ours}": f"{s}.{theirs}" for s in "LR" for ours, theirs in (
+        ("ASI", "ASIS"), ("KNE", "Knee"), ("ANK", "Ankle"), ("THI", "Thigh"), ("TIB", "Shank"), ("HEE", "Heel"),
+        ("TOE", "Toe"))} | {"SACR": "V.Sacral", "C7": "C7", "CLAV": "CLAV"},
+}
+
+
+@pytest.mark.parametrize("convention", sorted(CONVENTIONS))
+def test_other_labs_marker_names_map_alike(treadmill, convention):
+    """The same markers under another lab's names give the same joints (without the file's modelled
+    centres: the hips by Bell, the knees and ankles from their markers, by midpoint or chord)."""
     path, _ = treadmill
     _, markers = c3d.load(path)
-    cast = {"ASIS": "_IAS", "PSIS": "_IPS", "LEK": "_FLE", "MEK": "_FME", "LM": "_FAL", "MM": "_TAM", "HEE": "_FCC",
-            "MT2": "_FM2", "MT5": "_FM5"}
-    ours = {s + name: markers[s + name] for s in "LR" for name in cast} | {"C7": markers["C7"], "JN": markers["JN"]}
-    renamed = {key(s + new): markers[s + name] for s in "LR" for name, new in cast.items()}
-    renamed |= {"CV7": markers["C7"], "SJN": markers["JN"]}
+    markers = markers | {"SACR": (markers["LPSI"] + markers["RPSI"]) / 2}
+    names = CONVENTIONS[convention]
+    ours = {label: markers[label] for label in names}
+    renamed = {key(theirs): markers[label] for label, theirs in names.items()}
     expected, _ = joint_centres(path, ours, lambda name: None, {})
     got, _ = joint_centres(path, renamed, lambda name: None, {})
-    assert np.isfinite(expected[:, [INDEX["left_knee"], INDEX["right_foot"], INDEX["neck"]]]).all()
+    assert np.isfinite(expected[:, [INDEX["left_hip"], INDEX["left_knee"], INDEX["right_foot"], INDEX["neck"]]]).all()
     assert np.allclose(got, expected, equal_nan=True)
+
 
 def test_overrides(treadmill, tmp_path):
     path, skeleton = treadmill

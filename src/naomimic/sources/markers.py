@@ -32,7 +32,10 @@ Besides Plug-in Gait's names, the anatomical landmark names of the IOR / CAST pr
 al. 1995; Van Sint Jan 2007), as Qualisys' and Visual3D's marker sets label them (``L_IAS``): ``IAS``
 ``IPS`` (ASIS, PSIS), ``FLE FME`` (femoral epicondyles), ``FAL TAM`` (malleoli), ``HLE HME`` (humeral
 epicondyles), ``SAE`` (acromion), ``RSP USP`` (radial and ulnar styloids), ``CV7`` and ``SJN`` (the
-7th cervical vertebra, the jugular notch), ``FCC FM1 FM2 FM5`` (calcaneus, metatarsal heads).
+7th cervical vertebra, the jugular notch), ``FCC FM1 FM2 FM5`` (calcaneus, metatarsal heads); and
+the Helen Hayes names of Motion Analysis's sets (``R.ASIS``, ``V.Sacral``, ``R.Knee``, ``R.Ankle``,
+``R.Thigh`` and ``R.Shank`` wands, ``R.Heel``, ``R.Shoulder``, ``R.Elbow``, ``R.Wrist``,
+``Front.Head``), whose joint markers sit on the lateral side.
 
 Without shoulder markers (a legs-and-trunk marker set), the shoulders are placed beside the neck,
 half the biacromial breadth (0.259 H, H = leg length / 0.491; Winter 2009) along the pelvis's left
@@ -56,19 +59,19 @@ from naomimic.sources.tracks import first, midpoint, unit
 
 MODELLED = {"hip": ("HJC", "FEP"), "knee": ("KJC", "FEO"), "foot": ("AJC", "TIO"),
             "shoulder": ("SJC", "CLO"), "elbow": ("EJC", "HUO"), "hand": ("WJC", "RAO")}
-LATERAL = {"knee": ("KNE", "LEK", "LFE", "FLE"), "foot": ("ANK", "LM", "LMAL", "FAL"),
-           "elbow": ("ELB", "LEL", "LHE", "HLE")}
+LATERAL = {"knee": ("KNE", "LEK", "LFE", "FLE", "KNEE"), "foot": ("ANK", "LM", "LMAL", "FAL", "ANKLE"),
+           "elbow": ("ELB", "LEL", "LHE", "HLE", "ELBOW")}
 MEDIAL = {"knee": ("KNM", "MEK", "MFE", "KNEM", "FME"), "foot": ("MED", "MM", "MMAL", "ANKM", "TAM"),
           "elbow": ("MEL", "MHE", "ELBM", "HME")}
-WANDS = {"knee": ("THI",), "foot": ("TIB",)}
+WANDS = {"knee": ("THI", "THIGH"), "foot": ("TIB", "SHANK")}
 WIDTHS = {"knee": ("KneeWidth", 0.100), "foot": ("AnkleWidth", 0.070)}  # measurement, default (m)
 MARKER_DIAMETER = 0.014  # m
 ASIS, PSIS = ("ASI", "ASIS", "IAS"), ("PSI", "PSIS", "IPS")
-ACROMION = ("SHO", "SAE")
-WRIST = (("WRA", "WRB"), ("RSP", "USP"))  # pairs across the wrist: radial and ulnar
-C7, STERNUM = ("C7", "CV7"), ("CLAV", "JN", "SJN")
-HEAD = ("LFHD", "RFHD", "LBHD", "RBHD")
-FOOT = ("TOE", "HEE", "MT1", "MT2", "MT5", "FCC", "FM1", "FM2", "FM5")
+ACROMION = ("SHO", "SAE", "SHOULDER")
+WRIST = (("WRA", "WRB"), ("RSP", "USP"))  # pairs across the wrist: radial and ulnar; else one of them or WRIST
+C7, STERNUM, SACRUM = ("C7", "CV7"), ("CLAV", "JN", "SJN"), ("SACR", "VSACRAL")
+HEAD = ("LFHD", "RFHD", "LBHD", "RBHD", "FRONTHEAD", "REARHEAD", "LTEMPLE", "RTEMPLE")
+FOOT = ("TOE", "HEE", "MT1", "MT2", "MT5", "FCC", "FM1", "FM2", "FM5", "HEEL")
 DAVIS_THETA, DAVIS_BETA = 0.5, 0.314  # rad
 BELL = (-0.19, 0.36, -0.30)  # hip centre (forward, lateral, up) in inter-ASIS widths
 BIACROMIAL, LEG = 0.259, 0.530 - 0.039  # of the stature: shoulder breadth; hip to ankle height (Winter)
@@ -121,7 +124,7 @@ def joint_centres(
         take(f"{side}_shoulder", side_marker(s, MODELLED["shoulder"]), side_marker(s, ACROMION))
         take(f"{side}_elbow", *centre(s, "elbow", None))
         take(f"{side}_hand", side_marker(s, MODELLED["hand"]),
-             *(midpoint(marker(s + a), marker(s + b)) for a, b in WRIST), side_marker(s, sum(WRIST, ())))
+             *(midpoint(marker(s + a), marker(s + b)) for a, b in WRIST), side_marker(s, (*sum(WRIST, ()), "WRIST")))
     head = [markers[label] for label in HEAD if label in markers]
     take("head", np.mean(head, axis=0) if head else None)
     take("neck", midpoint(marker(*C7), marker(*STERNUM)), midpoint(joint["left_shoulder"], joint["right_shoulder"]))
@@ -150,7 +153,7 @@ def _hips(marker: Callable[..., np.ndarray | None], measure: Callable[[str], flo
           radius: float) -> dict[str, np.ndarray | None]:
     """The hip centres from the pelvis markers by Davis or Bell (module doc, 2), None without them."""
     left_asis, right_asis = marker(*("L" + m for m in ASIS)), marker(*("R" + m for m in ASIS))
-    back = first(midpoint(marker(*("L" + m for m in PSIS)), marker(*("R" + m for m in PSIS))), marker("SACR"))
+    back = first(midpoint(marker(*("L" + m for m in PSIS)), marker(*("R" + m for m in PSIS))), marker(*SACRUM))
     if left_asis is None or right_asis is None or back is None:
         return {"left": None, "right": None}
     origin = (left_asis + right_asis) / 2
