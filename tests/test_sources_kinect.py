@@ -169,6 +169,44 @@ def test_tracking_states_and_the_json_form(shared_mocap, tmp_path):
     assert np.isfinite(joint(read_motion(tmp_path / "tracked.json"), "right_elbow")).all()
 
 
+AZURE_ONLY = ("SPINE_CHEST", "CLAVICLE_LEFT", "CLAVICLE_RIGHT", "NOSE", "EYE_LEFT", "EAR_LEFT", "EYE_RIGHT",
+              "EAR_RIGHT")
+
+
+def test_azure_kinect_json_reads_as_the_same_motion(shared_mocap, tmp_path):
+    """A Kinect v2 clip written as the Azure Kinect offline_processor writes its JSON (32 joints, mm, x right
+    and y down, a second body in some frames, the joints v2 lacks placed by its head and chest) reads to
+    the same skeleton; a frame without the person leaves it missing."""
+    path = shared_mocap / "kinect_v2" / "Ges01_wavehand.csv"
+    ticks, camera, _ = raw(path)
+    azure = {name: camera[:, kinect.JOINTS.index(v2)] for name, v2 in kinect.AZURE.items()}
+    azure |= {name: camera[:, kinect.JOINTS.index("Head" if name.startswith(("NOSE", "E")) else "SpineShoulder")]
+              for name in AZURE_ONLY}
+    names = list(reversed(azure))
+    joints = np.stack([azure[name] for name in names], axis=1) * [-1000, -1000, 1000]
+
+    def body(body_id: int, points: np.ndarray) -> dict:
+        return {"body_id": body_id, "joint_orientations": [[1, 0, 0, 0]] * len(names),
+                "joint_positions": points.tolist()}
+
+    frames = [{"frame_id": n, "timestamp_usec": int(tick // 10), "num_bodies": 1 + (n % 10 == 0),
+               "bodies": [body(7, p)] + [body(8, p + 900)] * (n % 10 == 0)}
+              for n, (tick, p) in enumerate(zip(ticks, joints))]
+    document = {"bone_list": [["SPINE_CHEST", "SPINE_NAVEL"]], "frames": frames, "joint_names": names,
+                "k4abt_sdk_version": "1.1.2", "source_file": "take.mkv"}
+    (tmp_path / "take.json").write_text(json.dumps(document, indent=4))
+    skeleton, expected = read_motion(tmp_path / "take.json", clean=False), read_motion(path, clean=False)
+    assert np.allclose(skeleton.positions, expected.positions, atol=1e-6)
+    assert np.allclose(skeleton.times, expected.times, atol=1e-6)
+    frames[20]["bodies"] = frames[20]["bodies"][1:]
+    (tmp_path / "gap.json").write_text(json.dumps(document))
+    assert np.isnan(read_motion(tmp_path / "gap.json", clean=False).positions[20]).all()
+    del document["joint_names"][0]
+    (tmp_path / "short.json").write_text(json.dumps(document))
+    with pytest.raises(InputError, match="short.json: frame 0: 32 joint positions for 31 joint_names"):
+        read_motion(tmp_path / "short.json")
+
+
 def test_detected_and_listed_by_content_or_kinect_extension(shared_mocap, tmp_path):
     data = (shared_mocap / "kinect_v2" / "Ges03_drawlines.csv").read_bytes()
     (tmp_path / "take.txt").write_bytes(data)

@@ -53,7 +53,8 @@ FORMATS = {
         Format("bag", (".bag",), "ROS 1 bag of openni_tracker TF (/tf): Kinect v1 skeletons", rosbag.read,
                rosbag.sniff),
         Format("kinect", (".kinect.csv", ".kinect.json"),
-               "Kinect v2 body tracking: KinectReader CSV (or its JSON form), 25 joints, tilt and floor estimated",
+               "Kinect body tracking: v2's KinectReader CSV (or its JSON form), Azure Kinect's offline_processor "
+               "JSON; tilt and floor estimated",
                kinect.read, kinect.sniff),
         Format("trc", (".trc",), "OpenSim TRC keypoints/markers (Pose2Sim OpenPose, HALPE ...), names by rule",
                trc.read, trc.sniff),

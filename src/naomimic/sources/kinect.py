@@ -1,4 +1,4 @@
-"""Kinect v2 body tracking: the KinectReader CSV layout, and a JSON form of the same data.
+"""Kinect body tracking: Kinect v2's KinectReader CSV and a JSON form of it; Azure Kinect's JSON.
 
 **CSV** (Microsoft's Labanotation KinectReader): one row per frame, comma-separated: the time in
 100 ns ticks, then for each of the 25 `JOINTS` (in that order) X, Y, Z and the tracking state, and a
@@ -11,6 +11,14 @@ in any order (default: all, in `JOINTS` order), ``states`` is optional (default:
      "frames": [{"time": 0.0, "positions": [[x, y, z], ...], "states": [2, 2, 1, ...]}, ...]}
 
 with ``time`` in seconds and one position and one state per joint of ``joints``.
+
+**Azure Kinect JSON**, as the Body Tracking SDK's ``offline_processor`` sample writes it (k4abt, 32
+joints; Azure-Kinect-Samples/body-tracking-samples): ``joint_names``, and ``frames`` of
+``timestamp_usec`` and ``bodies``, each with a ``body_id`` and ``joint_positions`` in mm in the depth
+camera's frame (x right, y down, z forward). The body seen in most frames is the person (a frame
+without it: every joint missing). Its joints that Kinect v2 also tracks are taken under v2's names
+(`AZURE`: NECK, the base of the neck, as SpineShoulder; SPINE_NAVEL as SpineMid), turned to v2's axes
+(x and y negated) in metres, all tracked (the file has no states); from there on it is read as v2 data.
 
 Positions are in camera space, metres: X to the sensor's left, Y up (of the sensor, which may be
 tilted), Z away from the sensor, towards the person, who faces it; Left/Right are the person's own
@@ -34,6 +42,7 @@ Canonical joints: head = Head, neck = SpineShoulder (the base of the neck), tors
 from __future__ import annotations
 
 import json
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -51,17 +60,24 @@ JOINTS = (
     "HandTipRight", "ThumbRight",
 )
 CANONICAL = {"head": "Head", "neck": "SpineShoulder", "torso": "SpineMid"}  # the rest follow the name rules
+# Azure Kinect's joints (k4abt_joint_id_t names) that Kinect v2 has, by their v2 names
+AZURE = {"PELVIS": "SpineBase", "SPINE_NAVEL": "SpineMid", "NECK": "SpineShoulder", "HEAD": "Head"} | {
+    f"{azure}_{side.upper()}": f"{v2}{side}" for side in ("Left", "Right") for azure, v2 in (
+        ("SHOULDER", "Shoulder"), ("ELBOW", "Elbow"), ("WRIST", "Wrist"), ("HAND", "Hand"), ("HANDTIP", "HandTip"),
+        ("THUMB", "Thumb"), ("HIP", "Hip"), ("KNEE", "Knee"), ("ANKLE", "Ankle"), ("FOOT", "Foot"))}
+AZURE_TO_V2 = np.array([-1e-3, -1e-3, 1e-3])  # mm, x right, y down -> m, x to the sensor's left, y up
 TICK = 1e-7  # s, the CSV's time unit
 TRACKED, INFERRED, NOT_TRACKED = 2, 1, 0
 CSV_VALUES = 1 + 4 * len(JOINTS)
 
 
 def sniff(head: str) -> bool:
-    """Whether a file starting with ``head`` looks like Kinect v2 data: a JSON object with frames of
-    positions, or a first row of a tick count and 25 x (x, y, z, state)."""
+    """Whether a file starting with ``head`` looks like Kinect data: a JSON object with frames of
+    positions or Azure Kinect's bone list or bodies, or a first row of a tick count and 25 x (x, y, z,
+    state)."""
     text = head.lstrip()
     if text.startswith("{"):
-        return '"frames"' in text and '"positions"' in text
+        return ('"frames"' in text and '"positions"' in text) or '"bone_list"' in text or '"bodies"' in text
     first = text.split("\n", 1)[0].strip().rstrip(",").split(",")
     return len(first) == CSV_VALUES and first[0].isdecimal() and all(s.strip() in ("0", "1", "2") for s in first[4::4])
 
@@ -100,9 +116,11 @@ def _csv(path: Path, text: str) -> tuple[tuple[str, ...], np.ndarray, np.ndarray
 
 
 def _json(path: Path, text: str) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, np.ndarray]:
-    """Joint names, times (s), positions (N, J, 3) and states (N, J) of the JSON form."""
+    """Joint names, times (s), positions (N, J, 3) and states (N, J) of the JSON form (or Azure Kinect's)."""
     try:
         document = json.loads(text)
+        if "joint_names" in document:
+            return _azure(path, document)
         labels = tuple(document.get("joints", JOINTS))
         frames = document["frames"]
         if not (frames and all(isinstance(label, str) for label in labels)):
@@ -118,6 +136,34 @@ def _json(path: Path, text: str) -> tuple[tuple[str, ...], np.ndarray, np.ndarra
     if positions.shape != (len(frames), len(labels), 3) or states.shape != (len(frames), len(labels)):
         raise InputError(path, f"every frame needs {len(labels)} positions [x, y, z] and states")
     return labels, times, positions, _states(path, states)
+
+
+def _azure(path: Path, document: dict) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, np.ndarray]:
+    """`_json` for Azure Kinect's layout (see the module doc), under v2's joint names and axes."""
+    try:
+        names, frames = document["joint_names"], document["frames"]
+        seen = Counter(body["body_id"] for frame in frames for body in frame["bodies"])
+        keep = [k for k, name in enumerate(names) if name in AZURE]
+        times = np.array([float(frame["timestamp_usec"]) for frame in frames]) * 1e-6
+        positions = np.full((len(frames), len(keep), 3), np.nan)
+        person = seen.most_common(1)[0][0] if seen else None
+        for n, frame in enumerate(frames):
+            for body in frame["bodies"]:
+                if body["body_id"] == person:
+                    points = np.asarray(body["joint_positions"], dtype=float)
+                    if points.shape != (len(names), 3):
+                        raise InputError(path, f"frame {n}: {len(points)} joint positions for {len(names)} joint_names")
+                    positions[n] = points[keep] * AZURE_TO_V2
+    except (ValueError, TypeError, KeyError, IndexError, AttributeError, OverflowError):
+        raise InputError(path, 'not an Azure Kinect JSON file: expected "joint_names" and "frames" of '
+                               '{"timestamp_usec": us, "bodies": [{"body_id": n, "joint_positions": [[x, y, z] ...]}]}'
+                         ) from None
+    if person is None:
+        raise InputError(path, "no body is tracked in any frame")
+    if len(keep) < len(AZURE):
+        raise InputError(path, f"joint_names lack {', '.join(sorted(set(AZURE) - set(names))[:5])}")
+    states = np.where(np.isnan(positions[..., 0]), NOT_TRACKED, TRACKED)
+    return tuple(AZURE[names[k]] for k in keep), times, positions, states
 
 
 def _states(path: Path, states: np.ndarray) -> np.ndarray:
