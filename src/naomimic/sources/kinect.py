@@ -83,7 +83,7 @@ def sniff(head: str) -> bool:
 
 
 def read(path: Path, options: Options) -> Skeleton:
-    """The canonical skeleton of a Kinect v2 CSV or JSON file."""
+    """The canonical skeleton of a Kinect v2 CSV or JSON file, or of an Azure Kinect JSON file."""
     text = read_text(path)
     labels, times, positions, states = _json(path, text) if text.lstrip().startswith("{") else _csv(path, text)
     positions = valid(np.where((states == NOT_TRACKED)[..., None], np.nan, positions))
