@@ -19,6 +19,7 @@ from .robot.description import DEFAULT_VERSION, VERSIONS
 
 EXIT_DIVERGED = 1
 EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130
 
 
 # subcommands defined next to what they run: each module has register(subparsers, parents)
@@ -162,8 +163,9 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = parser().parse_args(argv)
+def dispatch(args: argparse.Namespace) -> int:
+    """Run a parsed command: its exit status; bad input prints one line and gives 2, a diverged
+    simulation 1, Ctrl-C 130."""
     if getattr(args, "rate", None) is not None and not args.rate > 0:
         print(f"naomimic: --rate must be positive, got {args.rate}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -177,7 +179,11 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_DIVERGED
     except KeyboardInterrupt:
         print("naomimic: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
+
+
+def main(argv: list[str] | None = None) -> int:
+    return dispatch(parser().parse_args(argv))
 
 
 if __name__ == "__main__":

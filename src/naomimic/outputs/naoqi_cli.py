@@ -20,16 +20,15 @@ from pathlib import Path
 
 import numpy as np
 
+from ..cli import EXIT_INTERRUPTED, dispatch
 from ..errors import InputError
 from ..human.skeleton import Skeleton
 from ..robot.description import DEFAULT_VERSION, VERSIONS
 from ..viewer.cli import Session, add_view_report_args
 
 BALANCE_MODES = ("ankle", "naoqi", "none")  # `robot_loop.run`'s; here, so that the CLI imports little
-EXIT_BAD_INPUT = 2
 EXIT_LOST = 3
 EXIT_FELL = 4
-EXIT_INTERRUPTED = 130
 
 
 def register(subparsers: argparse._SubParsersAction, parents: dict | None = None) -> None:
@@ -118,18 +117,7 @@ def main(argv: list[str] | None = None) -> int:
     """``python -m naomimic.outputs.naoqi_cli ...``: ``naomimic run`` on its own, same exit statuses."""
     parser = argparse.ArgumentParser(prog="naomimic")
     register(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(["run", *(sys.argv[1:] if argv is None else argv)])
-    if not args.rate > 0:
-        print(f"naomimic: --rate must be positive, got {args.rate}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    try:
-        return args.run(args)
-    except InputError as e:
-        print(f"naomimic: {e}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        print("naomimic: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    return dispatch(parser.parse_args(["run", *(sys.argv[1:] if argv is None else argv)]))
 
 
 if __name__ == "__main__":
