@@ -7,14 +7,14 @@ import pytest
 
 from naomimic.human.skeleton import JOINTS, Skeleton
 from naomimic.sources.builtin import SEGMENT_NAMES, builtin_motion, centre_of_mass, timeline
+from readings import LIMB_BONES
 
 RATE = 30.0
 FLOOR_CONTACT = 1e-3  # m: an ankle this close to its lowest height is on the floor
 BONES = (
     ("head", "neck"), ("neck", "torso"), ("torso", "left_hip"), ("torso", "right_hip"),
     ("left_hip", "right_hip"), ("neck", "left_shoulder"), ("neck", "right_shoulder"),
-    *((f"{side}_{a}", f"{side}_{b}") for side in ("left", "right")
-      for a, b in (("shoulder", "elbow"), ("elbow", "hand"), ("hip", "knee"), ("knee", "foot"))),
+    *LIMB_BONES,
 )
 
 

@@ -7,7 +7,6 @@ from __future__ import annotations
 import io
 import re
 import warnings
-from functools import cache
 from pathlib import Path
 
 import c3d as c3d_library
@@ -20,20 +19,13 @@ from naomimic.pipeline import retarget
 from naomimic.sources import c3d, read_motion
 from naomimic.sources.markers import joint_centres, key
 from naomimic.sources.builtin import builtin_motion
+from readings import joint, read_once
 
 TREADMILL = "c3d/treadmill_events.c3d"
 LEGS = [f"{side}_{part}" for side in ("left", "right") for part in ("hip", "knee", "foot")]
 ARMS = [f"{side}_{part}" for side in ("left", "right") for part in ("elbow", "hand")]
 MODELLED = ("FEP", "FEO", "TIO", "FEA", "FEL", "TIA", "TIL", "TIP", "PELO", "PELA", "PELL", "PELP")
 
-
-@cache
-def read_once(path: Path) -> Skeleton:
-    return read_motion(path)
-
-
-def joint(skeleton: Skeleton, name: str) -> np.ndarray:
-    return skeleton.positions[:, INDEX[name]]
 
 
 @pytest.fixture

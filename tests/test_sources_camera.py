@@ -29,10 +29,9 @@ from naomimic.pipeline import retarget
 from naomimic.sources import camera, read_motion
 from naomimic.sources.builtin import builtin_motion
 from naomimic.sources.tracks import Options
+from readings import LIMB_BONES
 
 OPENCV_DATA = Path("/usr/share/doc/opencv-doc/examples/data")  # Debian's opencv-doc
-LIMBS = [(f"{side}_{a}", f"{side}_{b}") for side in ("left", "right")
-         for a, b in (("shoulder", "elbow"), ("elbow", "hand"), ("hip", "knee"), ("knee", "foot"))]
 DOWNWARDS = ("head", "neck", "torso", "left_hip", "left_knee", "left_foot")  # of a standing person
 
 
@@ -492,7 +491,7 @@ def test_rendered_figure_end_to_end(mediapipe, tmp_path):
         v = positions[:, INDEX[b]] - positions[:, INDEX[a]]
         return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
-    for a, b in [*LIMBS, ("right_shoulder", "left_shoulder"), ("neck", "head")]:
+    for a, b in [*LIMB_BONES, ("right_shoulder", "left_shoulder"), ("neck", "head")]:
         cosine = np.einsum("ni,ni->n", direction(skeleton.positions, a, b), direction(expected, a, b))
         assert np.nanmedian(cosine) > 0.85, (a, b)
 

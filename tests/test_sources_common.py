@@ -6,7 +6,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import re
-from functools import cache
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +19,7 @@ from naomimic.human.skeleton import INDEX, Skeleton
 from naomimic.sources import FORMATS, bvh, motion_files, read_motion
 from naomimic.sources.names import canonical, side_and_part
 from naomimic.sources.tracks import Options, forward_kinematics, to_skeleton
+from readings import LIMB_BONES, joint, read_once
 
 # file -> (frames, rate, how the person shows where their front is)
 CLIPS = {
@@ -30,19 +30,9 @@ CLIPS = {
     "bandai_namco/dataset-1_kick_normal_001.bvh": (358, 30, "kicks"),
     "bandai_namco/dataset-2_wave-both-hands_normal_001.bvh": (201, 30, "reaches"),
 }
-LIMB_BONES = [(f"{side}_{a}", f"{side}_{b}") for side in ("left", "right")
-              for a, b in (("shoulder", "elbow"), ("elbow", "hand"), ("hip", "knee"), ("knee", "foot"))]
-LIMB_BONES.append(("left_hip", "right_hip"))
+LIMB_BONES = [*LIMB_BONES, ("left_hip", "right_hip")]
 HEAD_CENTRE, ANKLE = 0.936, 0.039  # heights above the floor, of the stature (Winter 2009)
 
-
-@cache
-def read_once(path: Path) -> Skeleton:
-    return read_motion(path)
-
-
-def joint(skeleton: Skeleton, name: str) -> np.ndarray:
-    return skeleton.positions[:, INDEX[name]]
 
 
 @pytest.fixture(params=sorted(CLIPS))
@@ -255,9 +245,9 @@ def test_ik_bones_beside_the_limbs_are_not_limbs():
         }
     names, parents, positions = _tree_positions(tree)
     body, _ = canonical(Path("test"), names, parents, positions)
-    for joint, name in (("left_hand", "hand_l"), ("right_elbow", "lowerarm_r"), ("left_shoulder", "upperarm_l"),
-                        ("right_foot", "foot_r"), ("left_knee", "calf_l"), ("left_hip", "thigh_l")):
-        assert np.allclose(body[:, INDEX[joint]], positions[:, names.index(name)]), joint
+    for ours, theirs in (("left_hand", "hand_l"), ("right_elbow", "lowerarm_r"), ("left_shoulder", "upperarm_l"),
+                         ("right_foot", "foot_r"), ("left_knee", "calf_l"), ("left_hip", "thigh_l")):
+        assert np.allclose(body[:, INDEX[ours]], positions[:, names.index(theirs)]), ours
 
 
 # Rigs by their joint names: root, spine joints, neck, head, then per side (a function of "Left"/"Right")
@@ -294,8 +284,8 @@ def test_rigs_of_other_tools_map_by_their_names(rig):
     hips, knees and feet, whatever their names."""
     root, spine, neck, head, limbs = RIGS[rig]
     tree = {root: (None, (0, 0, 1.0))}
-    for parent, joint in zip([root, *spine], spine):
-        tree[joint] = (parent, (0, 0, 0.15))
+    for parent, child in zip([root, *spine], spine):
+        tree[child] = (parent, (0, 0, 0.15))
     tree |= {neck: (spine[-1], (0, 0, 0.1)), head: (neck, (0, 0, 0.1)), head + " End Site": (head, (0, 0, 0.2))}
     for side, sign in (("Left", 1), ("Right", -1)):
         clavicle, upper, fore, hand, thigh, shin, foot, toe = limbs(side)
@@ -307,9 +297,9 @@ def test_rigs_of_other_tools_map_by_their_names(rig):
     body, _ = canonical(Path(rig), names, parents, positions)
     for side in ("Left", "Right"):
         _, upper, fore, hand, thigh, shin, foot, _ = limbs(side)
-        for joint, name in zip(("shoulder", "elbow", "hand", "hip", "knee", "foot"),
-                               (upper, fore, hand, thigh, shin, foot)):
-            assert np.allclose(body[:, INDEX[f"{side.lower()}_{joint}"]], positions[:, names.index(name)]), name
+        for part, name in zip(("shoulder", "elbow", "hand", "hip", "knee", "foot"),
+                              (upper, fore, hand, thigh, shin, foot)):
+            assert np.allclose(body[:, INDEX[f"{side.lower()}_{part}"]], positions[:, names.index(name)]), name
     assert np.allclose(body[:, INDEX["neck"]], positions[:, names.index(neck)])
 
 def test_registry_lists_readers_with_extensions_and_descriptions():

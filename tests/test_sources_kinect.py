@@ -5,7 +5,6 @@ undone; tracking states, the JSON form and bad files."""
 from __future__ import annotations
 
 import json
-from functools import cache
 from pathlib import Path
 
 import numpy as np
@@ -17,19 +16,10 @@ from naomimic.human.skeleton import INDEX, Skeleton
 from naomimic.pipeline import retarget
 from naomimic.sources import kinect, motion_files, read_motion
 from naomimic.sources.builtin import builtin_motion
+from readings import LIMB_BONES, joint, read_once
 
 CLIPS = {"Ges01_wavehand.csv": 154, "Ges03_drawlines.csv": 213, "Ges06_chickenwing.csv": 160}
-LIMB_BONES = [(f"{side}_{a}", f"{side}_{b}") for side in ("left", "right")
-              for a, b in (("shoulder", "elbow"), ("elbow", "hand"), ("hip", "knee"), ("knee", "foot"))]
 
-
-@cache
-def read_once(path: Path) -> Skeleton:
-    return read_motion(path)
-
-
-def joint(skeleton: Skeleton, name: str) -> np.ndarray:
-    return skeleton.positions[:, INDEX[name]]
 
 
 @pytest.fixture(params=sorted(CLIPS))

@@ -4,7 +4,6 @@ correctly sided people at 60 Hz; units, up axis, names, gaps and bad files."""
 from __future__ import annotations
 
 import re
-from functools import cache
 from pathlib import Path
 
 import numpy as np
@@ -14,21 +13,12 @@ from naomimic.errors import InputError
 from naomimic.human.skeleton import INDEX, Skeleton
 from naomimic.pipeline import retarget
 from naomimic.sources import c3d, read_motion, trc
+from readings import LIMB_BONES, joint, read_once
 
 BALANCING = "pose2sim/S00_P00_T01_BalancingTrial_0-100.trc"
 STATIC = "pose2sim/S00_P00_T00_StaticTrial_0-12_filt_butterworth.trc"
 CLIPS = {BALANCING: 100, STATIC: 12}
-LIMB_BONES = [(f"{side}_{a}", f"{side}_{b}") for side in ("left", "right")
-              for a, b in (("shoulder", "elbow"), ("elbow", "hand"), ("hip", "knee"), ("knee", "foot"))]
 
-
-@cache
-def read_once(path: Path) -> Skeleton:
-    return read_motion(path)
-
-
-def joint(skeleton: Skeleton, name: str) -> np.ndarray:
-    return skeleton.positions[:, INDEX[name]]
 
 
 @pytest.fixture(params=sorted(CLIPS))
