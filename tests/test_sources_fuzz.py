@@ -21,11 +21,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from naomimic.errors import InputError
-from naomimic.sources import kinect, read_motion
+from naomimic.sources import c3d, kinect, read_motion
+from readings import write_trc
 
 TIME_LIMIT = 20  # s for one read; the seeds take milliseconds
-SEEDS = ("bvh", "amc", "kinect", "kinect_json", "trc", "c3d")
-FORMAT = {"kinect_json": "kinect"}  # the reader of each seed, where not its name
+SEEDS = ("bvh", "amc", "kinect", "kinect_json", "azure_json", "trc", "trc_markers", "c3d")
+FORMAT = {"kinect_json": "kinect", "azure_json": "kinect", "trc_markers": "trc"}  # each seed's reader, if not its name
 PREFIXES = (b"", b"HIERARCHY\n", b":FULLY-SPECIFIED\n", b"PathFileType\t4\t(X/Y/Z)\tx.trc\n", b"\x02P",
             b'{"frames": [{"positions": ', b"89810293609,", b"#ROSBAG V2.0\n")
 FUZZ = settings(max_examples=int(os.environ.get("NAOMIMIC_FUZZ_EXAMPLES", 100)), deadline=None,
@@ -59,6 +60,16 @@ def seeds(shared_mocap, tmp_path_factory) -> dict[str, Path]:
         seeds["c3d"] = folder / "seed.c3d"
         with seeds["c3d"].open("wb") as handle:
             writer.write(handle)
+    seeds["azure_json"] = folder / "seed.azure.json"  # the Kinect rows in Azure Kinect's layout (mm, x and y turned)
+    columns = [kinect.JOINTS.index(v2) for v2 in kinect.AZURE.values()]
+    seeds["azure_json"].write_text(json.dumps({"joint_names": list(kinect.AZURE), "frames": [
+        {"timestamp_usec": int((row[0] - rows[0][0]) / 10), "bodies": [{"body_id": 1, "joint_positions": [
+            [-1000 * row[1 + 4 * j], -1000 * row[2 + 4 * j], 1000 * row[3 + 4 * j]] for j in columns]}]}
+        for row in rows]}))
+    _, markers = c3d.load(seeds["c3d"])  # the C3D seed's markers as a TRC
+    points = 1000 * np.stack(list(markers.values()), axis=1)
+    seeds["trc_markers"] = write_trc(folder / "seed_markers.trc", list(markers), np.arange(1, len(points) + 1),
+                                     points, 100.0, "mm")
     return seeds
 
 

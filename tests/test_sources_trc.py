@@ -13,7 +13,7 @@ from naomimic.errors import InputError
 from naomimic.human.skeleton import INDEX, Skeleton
 from naomimic.pipeline import retarget
 from naomimic.sources import c3d, read_motion, trc
-from readings import LIMB_BONES, joint, read_once
+from readings import LIMB_BONES, joint, read_once, write_trc
 
 BALANCING = "pose2sim/S00_P00_T01_BalancingTrial_0-100.trc"
 STATIC = "pose2sim/S00_P00_T00_StaticTrial_0-12_filt_butterworth.trc"
@@ -32,20 +32,6 @@ def parse(path: Path) -> tuple[list[str], np.ndarray, np.ndarray]:
     labels = [label for label in lines[3].split("\t")[2:] if label]
     data = np.array([[float(v) if v else np.nan for v in line.split("\t")] for line in lines[5:] if line.strip()])
     return labels, data[:, 0], data[:, 2:].reshape(len(data), len(labels), 3)
-
-
-def write_trc(path: Path, labels: list[str], frames: np.ndarray, positions: np.ndarray, rate: float = 60.0,
-              units: str = "m") -> Path:
-    header = ["PathFileType\t4\t(X/Y/Z)\t" + path.name,
-              "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\tOrigNumFrames",
-              f"{rate}\t{rate}\t{len(frames)}\t{len(labels)}\t{units}\t{rate}\t0\t{len(frames)}",
-              "Frame#\tTime\t" + "\t\t\t".join(labels) + "\t\t",
-              "\t\t" + "\t".join(f"{axis}{k + 1}" for k in range(len(labels)) for axis in "XYZ")]
-    rows = ["\t".join([str(int(frame)), str((frame - 1) / rate)] + ["" if np.isnan(v) else repr(float(v))
-                                                                     for v in p.ravel()])
-            for frame, p in zip(frames, positions)]
-    path.write_text("\n".join(header + rows) + "\n")
-    return path
 
 
 def test_frames_rate_and_times(clip):
