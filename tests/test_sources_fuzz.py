@@ -28,7 +28,8 @@ TIME_LIMIT = 20  # s for one read; the seeds take milliseconds
 SEEDS = ("bvh", "amc", "kinect", "kinect_json", "azure_json", "trc", "trc_markers", "c3d")
 FORMAT = {"kinect_json": "kinect", "azure_json": "kinect", "trc_markers": "trc"}  # each seed's reader, if not its name
 PREFIXES = (b"", b"HIERARCHY\n", b":FULLY-SPECIFIED\n", b"PathFileType\t4\t(X/Y/Z)\tx.trc\n", b"\x02P",
-            b'{"frames": [{"positions": ', b"89810293609,", b"#ROSBAG V2.0\n")
+            b'{"frames": [{"positions": ', b'{"joint_names": ["PELVIS"], "frames": [{"bodies": ', b"89810293609,",
+            b"#ROSBAG V2.0\n")
 FUZZ = settings(max_examples=int(os.environ.get("NAOMIMIC_FUZZ_EXAMPLES", 100)), deadline=None,
                 suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 NUMBERS = st.floats(allow_nan=True, allow_infinity=True) | st.floats(-3.0, 3.0)
@@ -134,6 +135,26 @@ def test_random_bytes(seeds, prefix, body, format):
     """Random bytes, after a format's first bytes so that its sniff takes them, read as detected or forced."""
     survives(mutated(seeds["bvh"].with_name("random.bin"), prefix + body, "random"), format,
              seeds["amc"].with_suffix(".asf"))
+
+
+JSON = st.recursive(st.none() | st.booleans() | NUMBERS | st.text(max_size=5),
+                    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner, max_size=4),
+                    max_leaves=30)
+
+
+@FUZZ
+@given(names=st.just(list(kinect.AZURE)) | st.lists(st.sampled_from(list(kinect.AZURE)) | st.text(max_size=4),
+                                                     max_size=30),
+       frames=st.lists(st.fixed_dictionaries({
+           "timestamp_usec": st.integers(-10, 10**7) | JSON,
+           "bodies": st.lists(st.fixed_dictionaries({
+               "body_id": st.integers(0, 2) | JSON,
+               "joint_positions": st.lists(st.lists(NUMBERS, min_size=3, max_size=3), min_size=22, max_size=22)
+               | JSON}), max_size=2)}), max_size=6))
+def test_azure_json_of_random_structure(seeds, names, frames):
+    """Azure Kinect's keys around values of any JSON type and shape, or of the right shape."""
+    document = json.dumps({"joint_names": names, "frames": frames}).encode()
+    survives(mutated(seeds["azure_json"], document, "azure"), "kinect")
 
 
 @FUZZ
