@@ -225,33 +225,8 @@ def test_a_skeleton_without_a_neck_joint_takes_the_shoulders_midpoint():
     assert np.allclose(body[:, INDEX["left_shoulder"]], positions[:, names.index("LeftArm")])
 
 
-def test_ik_bones_beside_the_limbs_are_not_limbs():
-    """Unreal's mannequin: ik_foot_l and ik_hand_l, targets hung from the root, are nearer the root than
-    foot_l and hand_l."""
-    tree = {"root": (None, (0, 0, 0)), "pelvis": ("root", (0, 0, 1.0)), "spine_01": ("pelvis", (0, 0, 0.25)),
-            "neck_01": ("spine_01", (0, 0, 0.25)), "head": ("neck_01", (0, 0, 0.1)),
-            "ik_foot_root": ("root", (0, 0, 0)), "ik_hand_root": ("root", (0, 0, 0)),
-            "ik_hand_gun": ("ik_hand_root", (0, 0, 1.2))}
-    for side, sign in (("l", 1), ("r", -1)):
-        tree |= {
-            f"clavicle_{side}": ("spine_01", (sign * 0.03, 0, 0.2)),
-            f"upperarm_{side}": (f"clavicle_{side}", (sign * 0.15, 0, 0)),
-            f"lowerarm_{side}": (f"upperarm_{side}", (sign * 0.3, 0, 0)),
-            f"hand_{side}": (f"lowerarm_{side}", (sign * 0.25, 0, 0)),
-            f"thigh_{side}": ("pelvis", (sign * 0.1, 0, 0)), f"calf_{side}": (f"thigh_{side}", (0, 0, -0.45)),
-            f"foot_{side}": (f"calf_{side}", (0, 0, -0.42)), f"ball_{side}": (f"foot_{side}", (0.12, 0, -0.07)),
-            f"ik_foot_{side}": ("ik_foot_root", (sign * 0.1, 0, 0.13)),
-            f"ik_hand_{side}": ("ik_hand_gun", (sign * 0.5, 0, 0)),
-        }
-    names, parents, positions = _tree_positions(tree)
-    body, _ = canonical(Path("test"), names, parents, positions)
-    for ours, theirs in (("left_hand", "hand_l"), ("right_elbow", "lowerarm_r"), ("left_shoulder", "upperarm_l"),
-                         ("right_foot", "foot_r"), ("left_knee", "calf_l"), ("left_hip", "thigh_l")):
-        assert np.allclose(body[:, INDEX[ours]], positions[:, names.index(theirs)]), ours
-
-
 # Rigs by their joint names: root, spine joints, neck, head, then per side (a function of "Left"/"Right")
-# clavicle, upper arm, forearm, hand, thigh, shin, foot, toe.
+# clavicle, upper arm, forearm, hand, thigh, shin, foot, toe; and other joints, {name: (parent, offset)}.
 def _words(*names: str):
     return lambda side: [name.format(side=side, s=side[0], lower=side[0].lower()) for name in names]
 
@@ -275,6 +250,14 @@ RIGS = {
     "MMD (English)": ("Center", ["UpperBody", "UpperBody2"], "Neck", "Head",
                       _words("Shoulder_{s}", "Arm_{s}", "Elbow_{s}", "Wrist_{s}", "Leg_{s}", "Knee_{s}", "Ankle_{s}",
                              "Toe_{s}")),
+    # its ik_ targets hang from the root, nearer it than foot_l and hand_l
+    "Unreal mannequin": ("pelvis", ["spine_01", "spine_02", "spine_03"], "neck_01", "head",
+                         _words("clavicle_{lower}", "upperarm_{lower}", "lowerarm_{lower}", "hand_{lower}",
+                                "thigh_{lower}", "calf_{lower}", "foot_{lower}", "ball_{lower}"),
+                         {"ik_foot_root": ("pelvis", (0, 0, -1.0)), "ik_foot_l": ("ik_foot_root", (0.1, 0, 0.13)),
+                          "ik_foot_r": ("ik_foot_root", (-0.1, 0, 0.13)), "ik_hand_root": ("pelvis", (0, 0, -1.0)),
+                          "ik_hand_gun": ("ik_hand_root", (0, 0, 1.4)), "ik_hand_l": ("ik_hand_gun", (0.5, 0, 0)),
+                          "ik_hand_r": ("ik_hand_gun", (-0.5, 0, 0))}),
 }
 
 
@@ -282,7 +265,7 @@ RIGS = {
 def test_rigs_of_other_tools_map_by_their_names(rig):
     """Each rig's upper arm, forearm and hand, thigh, shin and foot are its shoulders, elbows, hands,
     hips, knees and feet, whatever their names."""
-    root, spine, neck, head, limbs = RIGS[rig]
+    root, spine, neck, head, limbs, *others = RIGS[rig]
     tree = {root: (None, (0, 0, 1.0))}
     for parent, child in zip([root, *spine], spine):
         tree[child] = (parent, (0, 0, 0.15))
@@ -293,7 +276,7 @@ def test_rigs_of_other_tools_map_by_their_names(rig):
                  fore: (upper, (sign * 0.3, 0, 0)), hand: (fore, (sign * 0.25, 0, 0)),
                  thigh: (root, (sign * 0.1, 0, 0)), shin: (thigh, (0, 0, -0.45)), foot: (shin, (0, 0, -0.42)),
                  toe: (foot, (0.12, 0, -0.07))}
-    names, parents, positions = _tree_positions(tree)
+    names, parents, positions = _tree_positions(tree | (others[0] if others else {}))
     body, _ = canonical(Path(rig), names, parents, positions)
     for side in ("Left", "Right"):
         _, upper, fore, hand, thigh, shin, foot, _ = limbs(side)
