@@ -35,7 +35,7 @@ epicondyles), ``SAE`` (acromion), ``RSP USP`` (radial and ulnar styloids), ``CV7
 7th cervical vertebra, the jugular notch), ``FCC FM1 FM2 FM5`` (calcaneus, metatarsal heads); and
 the Helen Hayes names of Motion Analysis's sets (``R.ASIS``, ``V.Sacral``, ``R.Knee``, ``R.Ankle``,
 ``R.Thigh`` and ``R.Shank`` wands, ``R.Heel``, ``R.Shoulder``, ``R.Elbow``, ``R.Wrist``,
-``Front.Head``), whose joint markers sit on the lateral side.
+``Front.Head``, ``Rear.Head``, the temples), whose joint markers sit on the lateral side.
 
 Without shoulder markers (a legs-and-trunk marker set), the shoulders are placed beside the neck,
 half the biacromial breadth (0.259 H, H = leg length / 0.491; Winter 2009) along the pelvis's left
