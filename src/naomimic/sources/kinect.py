@@ -160,8 +160,8 @@ def _azure(path: Path, document: dict) -> tuple[tuple[str, ...], np.ndarray, np.
                          ) from None
     if person is None:
         raise InputError(path, "no body is tracked in any frame")
-    if len(keep) < len(AZURE):
-        raise InputError(path, f"joint_names lack {', '.join(sorted(set(AZURE) - set(names))[:5])}")
+    if missing := sorted(set(AZURE) - set(names)):
+        raise InputError(path, f"joint_names lack {', '.join(missing[:5])}")
     states = np.where(np.isnan(positions[..., 0]), NOT_TRACKED, TRACKED)
     return tuple(AZURE[names[k]] for k in keep), times, positions, states
 

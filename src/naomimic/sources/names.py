@@ -133,12 +133,12 @@ def canonical(
     track = {joint: positions[:, index] for joint, index in found.items() if index is not None}
     if (head_end := tree.farthest_below(found["head"])) is not None:
         track["head"] = (track["head"] + positions[:, head_end]) / 2
-    top = found["neck"]
+    top, past = found["neck"], None
     if top is None:
-        track["neck"] = (track["left_shoulder"] + track["right_shoulder"]) / 2
+        track["neck"] = past = (track["left_shoulder"] + track["right_shoulder"]) / 2
         top = tree.common(found["left_shoulder"], found["right_shoulder"])
     if "torso" not in track:
-        track["torso"] = tree.spine_middle(source, found["left_hip"], found["right_hip"], top, track["neck"])
+        track["torso"] = tree.spine_middle(source, found["left_hip"], found["right_hip"], top, past)
     feet = [j for ankle in (found["left_foot"], found["right_foot"]) for j in (ankle, *tree.below(ankle))]
     return np.stack([track[joint] for joint in JOINTS], axis=1), positions[:, feet]
 
@@ -209,18 +209,18 @@ class _Tree:
             a = self.parents[a]
         return a
 
-    def spine_middle(self, source: Path, left_hip: int, right_hip: int, top: int, neck: np.ndarray) -> np.ndarray:
-        """The point (N, 3) halfway along the polyline from the hip centre up the spine through the joint
-        ``top`` (the neck, or what the shoulders hang from) to the ``neck`` (N, 3)."""
+    def spine_middle(self, source: Path, left_hip: int, right_hip: int, top: int,
+                     past: np.ndarray | None = None) -> np.ndarray:
+        """The point (N, 3) halfway along the polyline from the hip centre up the spine to the joint ``top``
+        (the neck joint, or what the shoulders hang from), then to the point ``past`` (N, 3) if given (a
+        neck computed beyond it)."""
         path = [top]
         while path[-1] >= 0 and not {left_hip, right_hip} <= {path[-1], *self.below(path[-1])}:
             path.append(self.parents[path[-1]])
         if path[-1] < 0:
             raise InputError(source, "the neck is not above the hips in the joint tree")
         hips = (self.positions[:, left_hip] + self.positions[:, right_hip]) / 2
-        spine = [self.positions[:, j] for j in path[-2::-1]]
-        if not spine or not np.array_equal(spine[-1], neck):  # a neck joint ends the path itself
-            spine.append(neck)
+        spine = [self.positions[:, j] for j in path[-2::-1]] + ([] if past is None else [past])
         chain = np.stack([hips, *spine], axis=1)  # (N, K, 3)
         arc = np.concatenate([[0.0], np.cumsum(np.median(np.linalg.norm(np.diff(chain, axis=1), axis=-1), axis=0))])
         weights = [np.interp(arc[-1] / 2, arc, one) for one in np.eye(len(arc))]
