@@ -50,6 +50,7 @@ bench: $(VENV)/.bench
 	$(BIN)/python bench/run.py
 	$(BIN)/python bench/parse.py
 	$(BIN)/python bench/balance.py
+	$(BIN)/python bench/settling.py
 	$(BIN)/python bench/latency.py
 
 clean:

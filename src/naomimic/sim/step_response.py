@@ -191,19 +191,20 @@ class StepExperiment:
         self.m = start(self.sim, retargeter, self.frame)
         self.t = 0.0
         while self.t < self.settle or (balancer.phase != self.wanted and self.t < self.settle + 6.0):
-            self._tick(self.sim, retargeter)
+            self.tick(retargeter)
             if self.sim.fallen():
                 break
         if balancer.phase != self.wanted or self.sim.fallen():
             raise Unsettled(f"the robot did not settle in {self.wanted.name} support in the simulator")
         return gains, (copy.deepcopy(retargeter), self.sim.save(), self.m, self.t)
 
-    def _tick(self, sim: Simulation, retargeter: Retargeter) -> None:
+    def tick(self, retargeter: Retargeter) -> None:
+        """One control tick of the held posture: ``retargeter``'s command for it, simulated."""
         dt = 1.0 / self.rate
         self.t += dt
-        self.m = sim.step(retargeter(self.t, self.frame, self.m), dt)
+        self.m = self.sim.step(retargeter(self.t, self.frame, self.m), dt)
 
-    def _restore(self, gains: BalanceGains | None) -> Retargeter:
+    def restore(self, gains: BalanceGains | None = None) -> Retargeter:
         """The simulator back in the state settled with ``gains`` (default: the robot's); a copy of its
         retargeter. Raises `Unsettled` for gains that cannot hold the posture."""
         gains = gains or self.gains
@@ -213,25 +214,32 @@ class StepExperiment:
         self.sim.load(saved)
         return copy.deepcopy(retargeter)
 
-    def run(self, gains: BalanceGains | None = None, tilt_deg: float = 4.0, closed_loop: bool = True,
-            hold: float = 1.0, duration: float = 4.0) -> StepResponse:
-        """One response from the state settled with ``gains`` (default: the robot's)."""
-        retargeter = self._restore(gains)
-        sim, balancer = self.sim, retargeter.balancer
+    def tilted(self, gains: BalanceGains | None = None, tilt_deg: float = 4.0, hold: float = 1.0) -> Retargeter:
+        """A response's start: the state settled with ``gains`` (default: the robot's), tilted by an ankle
+        offset of ``tilt_deg`` on the tested axis held for ``hold`` s with the feedback frozen. Returns the
+        retargeter there, the offset gone and its feedback still frozen: the next `tick` is the release."""
+        retargeter = self.restore(gains)
+        balancer = retargeter.balancer
         offset = np.zeros(2)
         offset[self.axis] = math.radians(tilt_deg)
         balancer.feedback, balancer.disturbance = False, offset
         for _ in range(round(hold * self.rate)):
-            self._tick(sim, retargeter)
+            self.tick(retargeter)
         balancer.disturbance = np.zeros(2)
-        balancer.feedback = closed_loop
+        return retargeter
+
+    def run(self, gains: BalanceGains | None = None, tilt_deg: float = 4.0, closed_loop: bool = True,
+            hold: float = 1.0, duration: float = 4.0) -> StepResponse:
+        """One response from the state settled with ``gains`` (default: the robot's)."""
+        retargeter = self.tilted(gains, tilt_deg, hold)
+        retargeter.balancer.feedback = closed_loop
         return StepResponse(self.phase, closed_loop, math.radians(tilt_deg), *self._record(retargeter, duration))
 
     def push(self, gains: BalanceGains | None = None, side: int = 1, closed_loop: bool = True,
              duration: float = 3.0) -> PushResponse:
         """The push along the tested axis, towards + (``side`` 1) or - (0), from the state settled with
         ``gains`` (default: the robot's)."""
-        retargeter = self._restore(gains)
+        retargeter = self.restore(gains)
         retargeter.balancer.feedback = closed_loop
         impulse = self.impulses[side]
         force = self.sim.data.xfrc_applied[self.sim.model.body("torso").id]
@@ -251,7 +259,7 @@ class StepExperiment:
         for k in range(round(duration * self.rate)):
             if before is not None:
                 before(k)
-            self._tick(self.sim, retargeter)
+            self.tick(retargeter)
             times.append(k / self.rate)
             theta.append(retargeter.balancer.status.theta[self.axis])
             if self.sim.fallen():
