@@ -76,6 +76,25 @@ def test_missing_file_and_bad_output_type(tmp_path):
     assert run.returncode == 2 and "x.txt" in run.stderr and not (tmp_path / "x.txt").exists()
 
 
+@pytest.mark.parametrize("command", [
+    ["retarget", "--builtin", "-o", "{under}/out.csv"], ["simulate", "--builtin", "--json", "{under}/s.json"],
+    ["simulate", "--builtin", "--video", "{under}/s.mp4"], ["simulate", "--builtin", "--report", "{file}"],
+    ["step-response", "--plot", "{under}/s.png"], ["export-mjcf", "{file}"], ["export-urdf", "{folder}"],
+    ["demo", "-o", "{under}/report"]])
+def test_an_output_that_cannot_be_written_fails_at_once(tmp_path, command):
+    """A path under a file, a file where a folder goes or a folder where a file goes: exit 2, one line
+    naming it, before anything runs or is written."""
+    file, folder = tmp_path / "a_file", tmp_path / "a_folder"
+    file.write_text("x")
+    folder.mkdir()
+    args = [a.format(under=file, file=file, folder=folder) for a in command]
+    run = naomimic(*args)
+    lines = run.stderr.strip().splitlines()
+    assert run.returncode == 2 and len(lines) == 1 and "Traceback" not in run.stderr
+    assert args[-1] in lines[0] and ("is a file" in lines[0] or "is a folder" in lines[0])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file", "a_folder"] and not any(folder.iterdir())
+
+
 def test_formats_lists_the_readers():
     run = naomimic("formats")
     assert run.returncode == 0 and "bvh" in run.stdout and "amc" in run.stdout

@@ -39,6 +39,33 @@ def source_arguments() -> argparse.ArgumentParser:
     return p
 
 
+def add_output(parser: argparse.ArgumentParser, *flags: str, folder: bool | None = False, **kwargs) -> None:
+    """An argument naming a file (``folder`` False), a folder (True) or either (None) that the command
+    writes: `dispatch` checks that it can be written before the command runs, so that a path under a
+    file, or an unwritable one, fails at once and writes nothing."""
+    dest = parser.add_argument(*flags, type=Path, **kwargs).dest
+    parser.set_defaults(outputs=(*(parser.get_default("outputs") or ()), (dest, folder)))
+
+
+def check_output(path: Path, folder: bool | None) -> None:
+    """`InputError` unless ``path`` can be written as a file (``folder`` False), a folder (True) or either
+    (None): an existing one of the right kind and writable, or a new one whose nearest existing ancestor is
+    a writable folder (the folders between are made)."""
+    if path.exists():
+        if folder is True and not path.is_dir():
+            raise InputError(path, "is a file, not a folder")
+        if folder is False and path.is_dir():
+            raise InputError(path, "is a folder, not a file")
+        if not os.access(path, os.W_OK):
+            raise InputError(path, "cannot be written: permission denied")
+        return
+    ancestor = next(p for p in path.absolute().parents if p.exists())
+    if not ancestor.is_dir():
+        raise InputError(path, f"cannot be written: {ancestor} is a file")
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise InputError(path, f"cannot be written: no permission to write in {ancestor}")
+
+
 def read_source(args: argparse.Namespace, path: Path | None = None):
     """The skeleton the command line names: ``path`` (default ``args.input``), or the built-in motion."""
     path = args.input if path is None else path
@@ -141,7 +168,7 @@ def parser() -> argparse.ArgumentParser:
 
     source = source_arguments()
     r = sub.add_parser("retarget", parents=[robot, source], help="motion file(s) -> NAO joint angles (CSV/JSON)")
-    r.add_argument("-o", "--output", type=Path, help="OUT.csv or OUT.json (a folder for a folder INPUT)")
+    add_output(r, "-o", "--output", folder=None, help="OUT.csv or OUT.json (a folder for a folder INPUT)")
     r.add_argument("--rate", type=float, help="output rate (Hz); default: the input's")
     r.add_argument("--no-filter", action="store_true", help="skip the One Euro smoothing")
     r.add_argument("--json", action="store_true", help="folder mode: write JSON instead of CSV")
@@ -151,11 +178,11 @@ def parser() -> argparse.ArgumentParser:
     sub.add_parser("formats", help="list the supported input formats").set_defaults(run=cmd_formats)
 
     m = sub.add_parser("export-mjcf", parents=[robot], help="write the MuJoCo model and scene")
-    m.add_argument("directory", type=Path)
+    add_output(m, "directory", folder=True)
     m.set_defaults(run=cmd_export_mjcf)
 
     u = sub.add_parser("export-urdf", parents=[robot], help="write a URDF of the robot description")
-    u.add_argument("output", type=Path)
+    add_output(u, "output")
     u.set_defaults(run=cmd_export_urdf)
 
     for module in COMMAND_MODULES:
@@ -170,6 +197,9 @@ def dispatch(args: argparse.Namespace) -> int:
         print(f"naomimic: --rate must be positive, got {args.rate}", file=sys.stderr)
         return EXIT_BAD_INPUT
     try:
+        for dest, folder in getattr(args, "outputs", ()):
+            if getattr(args, dest) is not None:
+                check_output(getattr(args, dest), folder)
         return args.run(args)
     except InputError as e:
         print(f"naomimic: {e}", file=sys.stderr)

@@ -16,11 +16,10 @@ import argparse
 import json
 import sys
 from collections.abc import Iterator
-from pathlib import Path
 
 import numpy as np
 
-from ..cli import EXIT_INTERRUPTED, dispatch
+from ..cli import EXIT_INTERRUPTED, add_output, dispatch
 from ..errors import InputError
 from ..human.skeleton import Skeleton
 from ..robot.description import DEFAULT_VERSION, VERSIONS
@@ -42,8 +41,8 @@ def register(subparsers: argparse._SubParsersAction, parents: dict | None = None
     r.add_argument("--balance", choices=BALANCE_MODES, default="ankle",
                    help="ankle: naomimic's ankle strategy (default); naoqi: NAOqi's whole-body balancer")
     r.add_argument("--connect-timeout", type=float, default=5.0, help="seconds to reach the robot (default 5)")
-    r.add_argument("--record", type=Path, metavar="FILE.json",
-                   help="write every tick (time, phase, command sent, latencies) to this file")
+    add_output(r, "--record", metavar="FILE.json",
+               help="write every tick (time, phase, command sent, latencies) to this file")
     add_view_report_args(r, report=False)
     r.set_defaults(run=cmd_run)
 

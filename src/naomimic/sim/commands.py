@@ -9,6 +9,7 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
+from ..cli import add_output
 from ..errors import InputError
 
 STEP_PHASES = ("double", "single-pitch", "single-roll")
@@ -141,8 +142,8 @@ def register(sub, parents: dict) -> None:
                    help="the controller's readings: exact (default), or with a NAO's encoder resolution, IMU and FSR"
                         " noise and a tick of latency (naomimic/sim/sensors.py)")
     s.add_argument("--loop", choices=LOOP_NAMES, default="simulator", help=LOOP_HELP + ", with its gains")
-    s.add_argument("--json", type=Path, help="write the summary to OUT.json")
-    s.add_argument("--video", type=Path, help="write an MP4 of the robot beside the person to OUT.mp4")
+    add_output(s, "--json", help="write the summary to OUT.json")
+    add_output(s, "--video", help="write an MP4 of the robot beside the person to OUT.mp4")
     add_view_report_args(s)
     s.set_defaults(run=cmd_simulate)
 
@@ -154,8 +155,8 @@ def register(sub, parents: dict) -> None:
                    help="also push the torso each way (the tuning's push: the capture point 80 %% of the way to the"
                         " support polygon's edge), feedback on")
     r.add_argument("--loop", choices=LOOP_NAMES, default="simulator", help=LOOP_HELP)
-    r.add_argument("--json", type=Path, help="write the results to OUT.json")
-    r.add_argument("--plot", type=Path, help="plot the responses to OUT.png")
+    add_output(r, "--json", help="write the results to OUT.json")
+    add_output(r, "--plot", help="plot the responses to OUT.png")
     r.set_defaults(run=cmd_step_response)
 
     t = sub.add_parser("tune", parents=[parents["robot"]],
@@ -166,5 +167,5 @@ def register(sub, parents: dict) -> None:
     t.set_defaults(run=cmd_tune)
 
     d = sub.add_parser("demo", parents=[parents["robot"]], help="the built-in motion in the simulator, with a report")
-    d.add_argument("-o", "--output", type=Path, default=Path("out/demo"), help="report folder (default out/demo)")
+    add_output(d, "-o", "--output", folder=True, default=Path("out/demo"), help="report folder (default out/demo)")
     d.set_defaults(run=cmd_demo)

@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING
 
 from tqdm import tqdm
 
+from ..cli import add_output
 from ..robot.description import DEFAULT_VERSION
 
 if TYPE_CHECKING:
@@ -144,7 +145,7 @@ def add_view_report_args(parser: argparse.ArgumentParser, report: bool = True) -
     parser.add_argument("--view", action="store_true", help="follow the run in a web viewer, then replay it")
     _server_args(parser)
     if report:
-        parser.add_argument("--report", type=Path, metavar="DIR", help="write an HTML report (plots, video) into DIR")
+        add_output(parser, "--report", folder=True, metavar="DIR", help="write an HTML report (plots, video) into DIR")
     else:
         parser.set_defaults(report=None)
 
@@ -166,5 +167,5 @@ def register(sub, parents: dict) -> None:
                        help="imitate a motion in the simulator and watch it in a web viewer")
     _server_args(v)
     v.add_argument("--no-balance", action="store_true", help="run without the ankle strategy")
-    v.add_argument("--report", type=Path, metavar="DIR", help="also write an HTML report into DIR")
+    add_output(v, "--report", folder=True, metavar="DIR", help="also write an HTML report into DIR")
     v.set_defaults(run=cmd_view)
