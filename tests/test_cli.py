@@ -95,6 +95,18 @@ def test_an_output_that_cannot_be_written_fails_at_once(tmp_path, command):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file", "a_folder"] and not any(folder.iterdir())
 
 
+@pytest.mark.parametrize("args", [
+    ["retarget", "--builtin", "--rate", "inf"], ["retarget", "--builtin", "--rate", "1e9"],
+    ["view", "--builtin", "--port", "99999"], ["tune", "--evaluations", "0"],
+    ["run", "--source", "builtin", "--robot", "tcp://127.0.0.1:1", "--connect-timeout", "-1"],
+    ["step-response", "--tilt-deg", "20"], ["simulate", "--builtin", "--no-such-option"]])
+def test_a_bad_option_exits_2_with_one_line_naming_it(args):
+    run = naomimic(*args)
+    lines = run.stderr.strip().splitlines()
+    assert run.returncode == 2 and len(lines) == 1 and "Traceback" not in run.stderr
+    assert args[-2 if args[-1][0] != "-" else -1] in lines[0]
+
+
 def test_formats_lists_the_readers():
     run = naomimic("formats")
     assert run.returncode == 0 and "bvh" in run.stdout and "amc" in run.stdout

@@ -39,6 +39,30 @@ def source_arguments() -> argparse.ArgumentParser:
     return p
 
 
+class Parser(argparse.ArgumentParser):
+    """argparse, with a bad argument reported as bad input is: exit status 2 and one line (the usage
+    stays with --help)."""
+
+    def error(self, message: str):
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: {message} (see {self.prog} --help)\n")
+
+
+def number_in(kind: type, low: float, high: float, *, above: bool = False):
+    """An argparse type: a ``kind`` (int or float) in [low, high], or (low, high] with ``above``; NaN and
+    infinities are refused."""
+    def convert(text: str):
+        value = kind(text)  # argparse turns a ValueError into "invalid <kind> value"
+        if not (low < value <= high if above else low <= value <= high):
+            raise argparse.ArgumentTypeError(f"must be in {'(' if above else '['}{low:g}, {high:g}], got {text}")
+        return value
+
+    convert.__name__ = kind.__name__
+    return convert
+
+
+RATE = number_in(float, 0.0, 1000.0, above=True)  # Hz, for every --rate
+
+
 def add_output(parser: argparse.ArgumentParser, *flags: str, folder: bool | None = False, **kwargs) -> None:
     """An argument naming a file (``folder`` False), a folder (True) or either (None) that the command
     writes: `dispatch` checks that it can be written before the command runs, so that a path under a
@@ -161,7 +185,7 @@ def cmd_export_urdf(args: argparse.Namespace) -> int:
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="naomimic", description="NAO imitates human motion, and keeps its balance.")
+    p = Parser(prog="naomimic", description="NAO imitates human motion, and keeps its balance.")
     sub = p.add_subparsers(dest="command", required=True)
     robot = argparse.ArgumentParser(add_help=False)
     robot.add_argument("--robot", choices=VERSIONS, default=DEFAULT_VERSION, help="NAO H25 version (default v6)")
@@ -169,10 +193,10 @@ def parser() -> argparse.ArgumentParser:
     source = source_arguments()
     r = sub.add_parser("retarget", parents=[robot, source], help="motion file(s) -> NAO joint angles (CSV/JSON)")
     add_output(r, "-o", "--output", folder=None, help="OUT.csv or OUT.json (a folder for a folder INPUT)")
-    r.add_argument("--rate", type=float, help="output rate (Hz); default: the input's")
+    r.add_argument("--rate", type=RATE, help="output rate (Hz, up to 1000); default: the input's")
     r.add_argument("--no-filter", action="store_true", help="skip the One Euro smoothing")
     r.add_argument("--json", action="store_true", help="folder mode: write JSON instead of CSV")
-    r.add_argument("--jobs", type=int, help="folder mode: worker processes (default: all cores)")
+    r.add_argument("--jobs", type=number_in(int, 1, 1024), help="folder mode: worker processes (default: all cores)")
     r.set_defaults(run=cmd_retarget)
 
     sub.add_parser("formats", help="list the supported input formats").set_defaults(run=cmd_formats)
@@ -193,9 +217,6 @@ def parser() -> argparse.ArgumentParser:
 def dispatch(args: argparse.Namespace) -> int:
     """Run a parsed command: its exit status; bad input prints one line and gives 2, a diverged
     simulation 1, Ctrl-C 130."""
-    if getattr(args, "rate", None) is not None and not args.rate > 0:
-        print(f"naomimic: --rate must be positive, got {args.rate}", file=sys.stderr)
-        return EXIT_BAD_INPUT
     try:
         for dest, folder in getattr(args, "outputs", ()):
             if getattr(args, dest) is not None:

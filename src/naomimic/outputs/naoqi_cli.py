@@ -19,7 +19,7 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from ..cli import EXIT_INTERRUPTED, add_output, dispatch
+from ..cli import EXIT_INTERRUPTED, RATE, Parser, add_output, dispatch, number_in
 from ..errors import InputError
 from ..human.skeleton import Skeleton
 from ..robot.description import DEFAULT_VERSION, VERSIONS
@@ -37,10 +37,10 @@ def register(subparsers: argparse._SubParsersAction, parents: dict | None = None
     r.add_argument("--source", required=True, help="motion file, 'builtin', 'builtin:SEGMENT,...' or 'camera:N' (live)")
     r.add_argument("--robot", required=True, metavar="URL", help="the robot's NAOqi, tcp://HOST:9559")
     r.add_argument("--robot-version", choices=VERSIONS, default=DEFAULT_VERSION, help="NAO version (default v6)")
-    r.add_argument("--rate", type=float, default=50.0, help="command rate (Hz, default 50: ALMotion's cycle)")
+    r.add_argument("--rate", type=RATE, default=50.0, help="command rate (Hz, default 50: ALMotion's cycle)")
     r.add_argument("--balance", choices=BALANCE_MODES, default="ankle",
                    help="ankle: naomimic's ankle strategy (default); naoqi: NAOqi's whole-body balancer")
-    r.add_argument("--connect-timeout", type=float, default=5.0, help="seconds to reach the robot (default 5)")
+    r.add_argument("--connect-timeout", type=number_in(float, 0.0, 3600.0, above=True), default=5.0, help="seconds to reach the robot (default 5)")
     add_output(r, "--record", metavar="FILE.json",
                help="write every tick (time, phase, command sent, latencies) to this file")
     add_view_report_args(r, report=False)
@@ -114,7 +114,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m naomimic.outputs.naoqi_cli ...``: ``naomimic run`` on its own, same exit statuses."""
-    parser = argparse.ArgumentParser(prog="naomimic")
+    parser = Parser(prog="naomimic")
     register(parser.add_subparsers(dest="command", required=True))
     return dispatch(parser.parse_args(["run", *(sys.argv[1:] if argv is None else argv)]))
 

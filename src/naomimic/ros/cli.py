@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from naomimic.cli import RATE, Parser
 from naomimic.robot.description import VERSIONS
 
 EXIT_NO_ROS = 3
@@ -23,7 +24,7 @@ def register(subparsers: argparse._SubParsersAction, parents: dict | None = None
                                           "on joint_states and, where naoqi_bridge_msgs is installed, "
                                           "JointAnglesWithSpeed on joint_angles. Options override the ROS parameters.")
     p.add_argument("--robot", choices=VERSIONS, help="NAO H25 version (default: ~robot_version, else v6)")
-    p.add_argument("--rate", type=float, help="publishing rate, Hz (default: ~rate, else 30)")
+    p.add_argument("--rate", type=RATE, help="publishing rate, Hz (default: ~rate, else 30)")
     p.add_argument("--user", type=int, help="openni user id to imitate (default: ~user, else the tracked one)")
     p.add_argument("ros_args", nargs="*", metavar="NAME:=VALUE",
                    help="ROS remappings and private parameters, e.g. joint_states:=/nao/joint_states _smoothing:=false")
@@ -43,7 +44,7 @@ def _run(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m naomimic.ros.cli [options]``: the node alone, as ``naomimic ros``."""
-    parser = argparse.ArgumentParser(prog="naomimic")
+    parser = Parser(prog="naomimic")
     register(parser.add_subparsers(dest="command", required=True))
     args = parser.parse_args(["ros", *(sys.argv[1:] if argv is None else argv)])
     return args.run(args)

@@ -9,8 +9,7 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-from ..cli import add_output
-from ..errors import InputError
+from ..cli import add_output, number_in
 
 STEP_PHASES = ("double", "single-pitch", "single-roll")
 LOOP_NAMES = ("simulator", "naoqi")  # sim.loop.LOOPS's, named here for a light parser
@@ -82,8 +81,6 @@ def _plot(path: Path, responses, pushes=()) -> None:
 def cmd_step_response(args: argparse.Namespace) -> int:
     from .step_response import StepExperiment
 
-    if not 0 < args.tilt_deg <= 15:
-        raise InputError("--tilt-deg", f"must be in (0, 15] degrees, got {args.tilt_deg}")
     experiment = StepExperiment(args.phase, args.robot, loop=args.loop)
     responses = [experiment.run(tilt_deg=args.tilt_deg, closed_loop=closed) for closed in (True, False)]
     pushes = [experiment.push(side=side) for side in (0, 1)] if args.push else []
@@ -150,7 +147,8 @@ def register(sub, parents: dict) -> None:
     r = sub.add_parser("step-response", parents=[parents["robot"]],
                        help="the seed's balance experiment: tilt the CoM, release, measure")
     r.add_argument("--phase", choices=STEP_PHASES, default="double")
-    r.add_argument("--tilt-deg", type=float, default=4.0, help="initial tilt (deg, default 4)")
+    r.add_argument("--tilt-deg", type=number_in(float, 0.0, 15.0, above=True), default=4.0,
+                   help="initial tilt (deg, up to 15; default 4)")
     r.add_argument("--push", action="store_true",
                    help="also push the torso each way (the tuning's push: the capture point 80 %% of the way to the"
                         " support polygon's edge), feedback on")
@@ -162,7 +160,8 @@ def register(sub, parents: dict) -> None:
     t = sub.add_parser("tune", parents=[parents["robot"]],
                        help="tune the balance gains, PID and torso damping (Ziegler-Nichols, then optimisation)")
     t.add_argument("--phase", action="append", choices=("double", "double-roll", "single-pitch", "single-roll"))
-    t.add_argument("--evaluations", type=int, default=40, help="simulations per axis for Nelder-Mead")
+    t.add_argument("--evaluations", type=number_in(int, 1, 100000), default=40,
+                   help="simulations per axis for Nelder-Mead")
     t.add_argument("--loop", choices=LOOP_NAMES, default="simulator", help=LOOP_HELP)
     t.set_defaults(run=cmd_tune)
 
