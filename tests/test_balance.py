@@ -322,3 +322,42 @@ def test_on_both_feet_the_hips_pitch_range_bounds_the_ankle_correction(standing)
     corrections = [pitch_correction(m, q, math.radians(-16.0), right) for right in (1.0, 0.0)]
     assert corrections[0] == pytest.approx(1.0, abs=1e-6)  # b > 0 raises the ankles: moves the CoM back
     assert corrections[1] > 3.0
+
+
+class _Delegate:
+    """A balancer that is not an `AnkleStrategy`: only `naomimic.balance.Balancer`'s members, passed on
+    to one, each call counted."""
+
+    def __init__(self, inner):
+        self._inner, self.calls = inner, {"plan": 0, "solve": 0, "correct": 0}
+
+    phase = property(lambda self: self._inner.phase)
+    weight = property(lambda self: self._inner.weight)
+    status = property(lambda self: self._inner.status)
+
+    def plan(self, human, measurement, dt, weight=Support.DOUBLE):
+        self.calls["plan"] += 1
+        self._inner.plan(human, measurement, dt, weight)
+
+    def solve(self, solver, targets, floor, previous):
+        self.calls["solve"] += 1
+        return self._inner.solve(solver, targets, floor, previous)
+
+    def correct(self, q, dt):
+        self.calls["correct"] += 1
+        return self._inner.correct(q, dt)
+
+
+def test_a_balancer_of_ones_own_plugs_in_through_the_balancer_calls_alone():
+    """The closed loop needs nothing of its balancer beyond `Balancer`: wrapped so that nothing else is
+    there, the ankle strategy imitates the one-leg stand exactly as it does unwrapped."""
+    from naomimic.balance.ankle import AnkleStrategy, BalanceGains
+    from naomimic.sim.loop import simulate
+
+    robot = load_robot()
+    wrapped = _Delegate(AnkleStrategy(robot, BalanceGains.of(robot)))
+    result, plain = simulate(MOTION, balancer=wrapped), simulate(MOTION)
+    ticks = len(result.times)  # and the start: a plan and a solve to pose the robot, then one more plan
+    assert wrapped.calls == {"plan": ticks + 2, "solve": ticks + 1, "correct": ticks}
+    assert np.array_equal(result.command, plain.command) and not result.summary()["fell"]
+    assert result.summary()["single_support_s_robot"] > 1.0

@@ -25,7 +25,7 @@ from .robot.kinematics import kinematics
 from .safety import SafetyLayer, limit_trajectory
 
 if TYPE_CHECKING:
-    from .balance.ankle import AnkleStrategy
+    from .balance import Balancer
     from .sim.simulation import Measurement
 
 # the imitated links: the target row of their distal end, and how the robot's link direction is read
@@ -129,7 +129,7 @@ class Retargeter:
     """
 
     def __init__(self, version: str = DEFAULT_VERSION, *, smoothing: OneEuro | None = OneEuro(),
-                 safety: bool = True, balancer: AnkleStrategy | None = None):
+                 safety: bool = True, balancer: Balancer | None = None):
         self.robot = load_robot(version)
         self.mapping, self.solver = mapping(version), solver(version)
         self.cleaner = Cleaner()

@@ -15,6 +15,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from ..balance import Balancer
 from ..balance.ankle import BALANCED_SMOOTHING, AnkleStrategy, BalanceGains, BalanceStatus, Phase
 from ..balance.contact import place_feet
 from ..balance.support import Support, detect_support
@@ -115,15 +116,15 @@ def start(sim: Simulation, retargeter: Retargeter, frame: np.ndarray):
 
 
 def simulate(skeleton: Skeleton, version: str = DEFAULT_VERSION, *, balance: bool = True,
-             smoothing: OneEuro | None = None, sensors: SensorModel = IDEAL, balancer: AnkleStrategy | None = None,
+             smoothing: OneEuro | None = None, sensors: SensorModel = IDEAL, balancer: Balancer | None = None,
              on_tick: Callable[[Simulation, BalanceStatus | None], None] | None = None, loop: str = "simulator"
              ) -> SimulationResult:
     """Imitate ``skeleton`` with the simulated NAO; ``balance=False`` runs without the ankle strategy.
     ``smoothing`` defaults to `BALANCED_SMOOTHING` with balance and to the One Euro defaults without;
     ``sensors``: what the controller's readings get wrong (exact by default); ``balancer``: one of
-    your own (default: `AnkleStrategy` with the robot's gains tuned for ``loop``); ``loop``: the control
-    loop's rate and latency (`LOOPS`; the readings as late as the larger of its latency and the sensors',
-    which stand for the same delay, a DCM cycle)."""
+    your own (a `naomimic.balance.Balancer`; default: `AnkleStrategy` with the robot's gains tuned for
+    ``loop``); ``loop``: the control loop's rate and latency (`LOOPS`; the readings as late as the larger
+    of its latency and the sensors', which stand for the same delay, a DCM cycle)."""
     timing = LOOPS[loop]
     smoothing = smoothing or (BALANCED_SMOOTHING if balance else OneEuro())
     clip = resample(skeleton, timing.rate)
