@@ -53,13 +53,13 @@ class Judge:
     def __init__(self, experiment: StepExperiment):
         sim = experiment.sim
         experiment.restore()
-        self.sim, self.axis, self.dt = sim, experiment.axis, 1.0 / experiment.rate
+        self.sim, self.phase, self.axis, self.dt = sim, experiment.phase, experiment.axis, 1.0 / experiment.rate
         self.torso = sim.model.body("torso").id
         self.com = sim.data.subtree_com[self.torso].copy()
         self.height = self.com[2] - sim.sole_heights().min()
         self.no_load = sim.robot.max_velocity
 
-    def respond(self, experiment: StepExperiment, tick: Callable[[], None]) -> tuple[StepResponse, float]:
+    def respond(self, tick: Callable[[], None]) -> tuple[StepResponse, float]:
         """The response of ``tick`` (one control tick each call, from the tilted start), and its peak
         commanded speed (x no-load)."""
         times, theta, speed = [], [], 0.0
@@ -71,7 +71,7 @@ class Judge:
             theta.append(math.atan2((self.sim.data.subtree_com[self.torso] - self.com)[self.axis], self.height))
             if self.sim.fallen():
                 break
-        response = StepResponse(experiment.phase, True, math.radians(TILT), np.array(times), np.array(theta),
+        response = StepResponse(self.phase, True, math.radians(TILT), np.array(times), np.array(theta),
                                 self.sim.fallen())
         return response, speed
 
@@ -167,7 +167,7 @@ def table() -> list[str]:
                   lambda r=r, limited=limited: lqr.controller(experiment, r, limited))
                  for r in COMMAND_WEIGHTS for limited in (False, True)]
         for controller, commands, start in runs:
-            r, speed = judge.respond(experiment, start())
+            r, speed = judge.respond(start())
             rows.append(f"| {phase} | {controller} | {commands} | {r.settling_time:.2f} | {100 * r.overshoot:.0f} % "
                         f"| {'yes' if r.fell else 'no'} | {speed:.1f} | <= {target} |")
     return rows
