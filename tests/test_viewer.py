@@ -154,6 +154,19 @@ def test_binds_to_localhost_by_default(viewer):
     assert viewer.server.get_host() == "127.0.0.1" == HOST and viewer.url.startswith("http://127.0.0.1:")
 
 
+@pytest.mark.parametrize("host", ["10.9.9.9", "example.invalid", "999.1.1.1"])
+def test_a_host_it_cannot_listen_on_is_refused_at_once(host):
+    """viser waits for ever on an address it cannot bind, and a name's lookup waits for DNS: the
+    command refuses such a --host in one line, exit 2, before it simulates."""
+    import subprocess
+    import sys
+
+    run = subprocess.run([sys.executable, "-m", "naomimic.cli", "view", "--builtin", "--host", host],
+                         capture_output=True, text=True, timeout=60)
+    lines = run.stderr.strip().splitlines()
+    assert run.returncode == 2 and len(lines) == 1 and host in lines[0] and "--host" in lines[0]
+
+
 def test_timeline_shows_and_plays(viewer):
     n = len(viewer.recording)
     viewer.show(n // 2)

@@ -13,7 +13,9 @@ polygon, green while the GCoM is inside it, red when it is not.
 from __future__ import annotations
 
 import contextlib
+import ipaddress
 import math
+import socket
 import sys
 import threading
 import time
@@ -23,6 +25,7 @@ import trimesh
 import viser
 import viser.transforms as vtf
 
+from ..errors import InputError
 from ..sim.mjcf import Shape, link_shapes
 from .live import BESIDE, BONES, Recording, Tick, bone_index
 
@@ -59,6 +62,23 @@ def joint_table(names: tuple[str, ...], tick: Tick) -> str:
     return "| joint | command | measured |\n|---|---:|---:|\n" + "\n".join(rows)
 
 
+def check_host(host: str) -> None:
+    """`InputError` unless this machine can listen on ``host`` (the option --host): one of its own
+    addresses, 0.0.0.0 or :: for every interface, or localhost. A name is not looked up: without a
+    network the lookup waits for DNS, and viser waits for ever on an address it cannot bind."""
+    address = "127.0.0.1" if host == "localhost" else host
+    try:
+        family = socket.AF_INET6 if ipaddress.ip_address(address).version == 6 else socket.AF_INET
+    except ValueError:
+        raise InputError("--host", f"{host!r} is not an IP address: give 127.0.0.1 (this machine only) or "
+                                   "0.0.0.0 (the network)") from None
+    with socket.socket(family, socket.SOCK_STREAM) as probe:
+        try:
+            probe.bind((address, 0))
+        except OSError as e:
+            raise InputError("--host", f"cannot listen on {host}: {e.strerror}") from None
+
+
 class Viewer:
     """A web page showing ``recording``: ``Viewer(recording)`` serves it; ``viewer.follow`` is a
     `Recorder` listener that keeps the page on the newest tick; ``viewer.done()`` ends live mode and
@@ -66,9 +86,10 @@ class Viewer:
 
     def __init__(self, recording: Recording, host: str = "127.0.0.1", port: int = 8080, verbose: bool = True):
         self.recording = recording
+        check_host(host)
         with contextlib.redirect_stdout(sys.stderr):  # viser's banner: keep stdout for the command's output
             self.server = viser.ViserServer(host=host, port=port, verbose=verbose)
-        self.url = f"http://{host}:{self.server.get_port()}"
+        self.url = f"http://{f'[{host}]' if ':' in host else host}:{self.server.get_port()}"
         self.index = -1
         self._shown_at = 0.0
         self._lock = threading.Lock()
