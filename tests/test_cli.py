@@ -69,6 +69,17 @@ def test_bad_input_exits_2_with_one_line_and_no_output(tmp_path, content):
     assert not out.exists() and list(tmp_path.iterdir()) == [bad]
 
 
+@pytest.mark.parametrize("args", [["/dev/zero", "--format", "bvh"], ["{clip}", "--names", "/dev/zero"],
+                                  ["{clip}", "--names", "{folder}"]])
+def test_a_device_or_folder_given_as_a_file_is_refused(shared_mocap, tmp_path, args):
+    """Read whole, /dev/zero would fill the memory: what is not a file is refused in one line."""
+    args = [a.format(clip=shared_mocap / "cmu/131_01.bvh", folder=tmp_path) for a in args]
+    run = naomimic("retarget", *args, "-o", tmp_path / "out.csv")
+    lines = run.stderr.strip().splitlines()
+    assert run.returncode == 2 and len(lines) == 1 and "is not a file" in lines[0]
+    assert not (tmp_path / "out.csv").exists()
+
+
 def test_missing_file_and_bad_output_type(tmp_path):
     run = naomimic("retarget", tmp_path / "nope.bvh")
     assert run.returncode == 2 and "nope.bvh" in run.stderr

@@ -95,6 +95,9 @@ def read_motion(
         up=up,
         rate=rate,
     )
+    for given in (path, options.skeleton, options.names):
+        if given is not None and given.exists() and not given.is_file():  # a device or a pipe: read without end
+            raise InputError(given, "is not a file (a folder, a device or a pipe)")
     skeleton = _format(path, format).read(path, options)
     if not clean:
         return skeleton
