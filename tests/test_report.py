@@ -96,3 +96,19 @@ def test_progress_bars_are_quiet_off_a_terminal(capsys):
     session.finish(result)
     assert session.progress.disable and len(session.recording) == len(result.times)
     assert capsys.readouterr().err == ""
+
+
+@pytest.mark.parametrize("output", [["--video", "robot.mp4", "--json", "s.json"], ["--report", "report"]])
+def test_without_a_renderer_a_video_fails_at_once_and_writes_nothing(tmp_path, output):
+    """glfw with no display cannot render offscreen: the command says so in one line, exit 2, before it
+    simulates, and writes neither the video nor the JSON summary."""
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != "DISPLAY"} | {"MUJOCO_GL": "glfw"}
+    run = subprocess.run([sys.executable, "-m", "naomimic.cli", "simulate", "--builtin", *output], cwd=tmp_path,
+                         env=env, capture_output=True, text=True, timeout=120)
+    lines = run.stderr.strip().splitlines()
+    assert run.returncode == 2 and len(lines) == 1 and "MUJOCO_GL=glfw" in lines[0] and "render" in lines[0]
+    assert not any(tmp_path.iterdir())

@@ -31,6 +31,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from .sensors import MODELS
 
     skeleton = read_source(args)
+    if args.video is not None:
+        from ..viewer.video import check_renderer
+
+        check_renderer()
     session = Session.from_args(args, skeleton, LOOPS[args.loop].rate)
     result = simulate(skeleton, args.robot, balance=not args.no_balance, sensors=MODELS[args.sensors],
                       on_tick=session.on_tick, loop=args.loop)

@@ -68,6 +68,10 @@ class Session:
         from .live import Recorder, Recording
 
         self.skeleton, self.report = skeleton, report
+        if report is not None:  # the report's MP4
+            from .video import check_renderer
+
+            check_renderer()
         self.recording = Recording(version, "live" if skeleton is None else skeleton.source)
         self.viewer = None
         if view:

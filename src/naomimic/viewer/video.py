@@ -14,6 +14,9 @@ from __future__ import annotations
 
 import importlib
 import os
+import sys
+import textwrap
+import warnings
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -22,6 +25,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
+from ..errors import InputError  # noqa: E402
 from ..sim.mjcf import modelled_joints  # noqa: E402
 from ..sim.simulation import Simulation  # noqa: E402
 from .live import BESIDE, Recording, Tick, bone_index  # noqa: E402
@@ -43,6 +47,27 @@ def _gl_context(width: int, height: int):
     context = module.GLContext(width, height)
     context.make_current()
     return context
+
+
+def check_renderer() -> None:
+    """`InputError` unless an offscreen context of the ``MUJOCO_GL`` backend can be made here: run before
+    a command that ends in a video, so that a missing GL library fails at once and nothing is written."""
+    hook, sys.unraisablehook = sys.unraisablehook, lambda unraisable: None  # a half-made context complains when freed
+    try:
+        try:
+            with warnings.catch_warnings():  # glfw warns of a missing display before it fails: one message here
+                warnings.simplefilter("ignore")
+                context = _gl_context(16, 16)
+                model = mujoco.MjModel.from_xml_string("<mujoco/>")
+                mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100).free()
+                context.free()
+            return
+        except Exception as error:  # by backend: a missing library, display or device
+            problem = f"{type(error).__name__}: {textwrap.shorten(str(error).split(':')[0], 90, placeholder='...')}"
+    finally:  # after the except block, whose end freed the half-made context
+        sys.unraisablehook = hook
+    raise InputError(f"MUJOCO_GL={os.environ['MUJOCO_GL']}", f"cannot render the video offscreen ({problem}); "
+                                                             "EGL needs libegl1, osmesa libosmesa6 (Debian)")
 
 
 class Painter:
