@@ -392,7 +392,7 @@ def test_bad_names_files(renamed):
 
 @pytest.mark.parametrize("suffix", [".bvh", ".amc", ".xyz"])
 def test_missing_empty_and_folder_inputs(tmp_path, suffix):
-    for path, problem in ((tmp_path / f"absent{suffix}", "cannot read"), (tmp_path, "cannot read")):
+    for path, problem in ((tmp_path / f"absent{suffix}", "cannot read"), (tmp_path, "is not a file")):
         with pytest.raises(InputError, match=problem):
             read_motion(path)
     empty = tmp_path / f"empty{suffix}"
