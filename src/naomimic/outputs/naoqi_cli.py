@@ -40,7 +40,8 @@ def register(subparsers: argparse._SubParsersAction, parents: dict | None = None
     r.add_argument("--rate", type=RATE, default=50.0, help="command rate (Hz, default 50: ALMotion's cycle)")
     r.add_argument("--balance", choices=BALANCE_MODES, default="ankle",
                    help="ankle: naomimic's ankle strategy (default); naoqi: NAOqi's whole-body balancer")
-    r.add_argument("--connect-timeout", type=number_in(float, 0.0, 3600.0, above=True), default=5.0, help="seconds to reach the robot (default 5)")
+    r.add_argument("--connect-timeout", type=number_in(float, 0.0, 3600.0, above=True), default=5.0,
+                   help="seconds to reach the robot (default 5)")
     add_output(r, "--record", metavar="FILE.json",
                help="write every tick (time, phase, command sent, latencies) to this file")
     add_view_report_args(r, report=False)

@@ -139,7 +139,8 @@ class Session:
 
 
 def _server_args(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--port", type=number_in(int, 0, 65535), default=PORT, help=f"viewer port (default {PORT}; the next free one if taken)")
+    parser.add_argument("--port", type=number_in(int, 0, 65535), default=PORT,
+                        help=f"viewer port (default {PORT}; the next free one if taken)")
     parser.add_argument("--host", default=HOST,
                         help=f"viewer address (default {HOST}: this machine only; 0.0.0.0 opens it to the network)")
 
