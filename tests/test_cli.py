@@ -91,7 +91,7 @@ def test_missing_file_and_bad_output_type(tmp_path):
     ["retarget", "--builtin", "-o", "{under}/out.csv"], ["simulate", "--builtin", "--json", "{under}/s.json"],
     ["simulate", "--builtin", "--video", "{under}/s.mp4"], ["simulate", "--builtin", "--report", "{file}"],
     ["step-response", "--plot", "{under}/s.png"], ["export-mjcf", "{file}"], ["export-urdf", "{folder}"],
-    ["demo", "-o", "{under}/report"]])
+    ["demo", "-o", "{under}/report"], ["retarget", "{folder}", "-o", "{file}"]])
 def test_an_output_that_cannot_be_written_fails_at_once(tmp_path, command):
     """A path under a file, a file where a folder goes or a folder where a file goes: exit 2, one line
     naming it, before anything runs or is written."""

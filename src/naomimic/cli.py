@@ -127,6 +127,7 @@ def _retarget_folder(args: argparse.Namespace) -> int:
 
     if args.output is None:
         raise InputError(args.input, "is a folder: give an output folder with -o OUTDIR")
+    check_output(args.output, folder=True)
     photos = FORMATS["image"].extensions  # a corpus' thumbnails are not motions
     files = [f for f in motion_files(args.input) if not f.name.lower().endswith(photos)]
     if not files:
