@@ -33,7 +33,6 @@ The body (this module's model of NAOqi, not NAOqi's code):
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import signal
@@ -46,6 +45,7 @@ from collections.abc import Callable
 import numpy as np
 import qi
 
+from ..cli import Parser, number_in
 from ..errors import Diverged
 from ..robot.description import DEFAULT_VERSION, GRAVITY, VERSIONS, load_robot
 from ..sim.sensors import IDEAL, MODELS, SensorModel
@@ -470,8 +470,8 @@ class StandIn:
 
 
 def main(argv: list[str] | None = None) -> None:
-    p = argparse.ArgumentParser(prog="python -m naomimic.outputs.standin", description=__doc__.split("\n")[0])
-    p.add_argument("--port", type=int, default=9559, help="TCP port on 127.0.0.1 (0: a free one)")
+    p = Parser(prog="python -m naomimic.outputs.standin", description=__doc__.split("\n")[0])
+    p.add_argument("--port", type=number_in(int, 0, 65535), default=9559, help="TCP port on 127.0.0.1 (0: a free one)")
     p.add_argument("--simulate", action="store_true", help="drive the MuJoCo simulation in real time")
     p.add_argument("--sensors", choices=MODELS, default="ideal",
                    help="with --simulate: the simulated sensors' model (default ideal: MuJoCo's exact readings)")
