@@ -226,7 +226,7 @@ def test_node_imitates_openni_tf_and_robot_state_publisher_shows_it(roscore, ros
     assert "imitating openni user 1" in processes.log("a")
     assert "naoqi_bridge_msgs is not importable" in processes.log("b")
     assert "naoqi_bridge_msgs is not importable" not in processes.log("a")
-    assert bad.wait(10) == 2 and "~rate must be positive" in processes.log("bad")
+    assert bad.wait(10) == 2 and "~rate must be in (0, 1000] Hz" in processes.log("bad")
     if not has_rsp:
         pytest.skip(f"{ROBOT_STATE_PUBLISHER} is missing (apt-get install ros-robot-state-publisher): URDF not checked")
 

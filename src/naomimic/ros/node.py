@@ -116,8 +116,8 @@ class Settings:
                        str(get("fixed_frame", None, "fixed_frame")))
         if settings.version not in VERSIONS:
             raise ValueError(f"~robot_version {settings.version!r} is not one of {', '.join(VERSIONS)}")
-        if not settings.rate > 0:
-            raise ValueError(f"~rate must be positive, got {settings.rate}")
+        if not 0 < settings.rate <= 1000:  # Hz, as the command line's --rate
+            raise ValueError(f"~rate must be in (0, 1000] Hz, got {settings.rate}")
         if not 0 < settings.speed <= 1:
             raise ValueError(f"~speed must be in (0, 1], got {settings.speed}")
         return settings
