@@ -191,6 +191,7 @@ def test_node_imitates_openni_tf_and_robot_state_publisher_shows_it(roscore, ros
                         paths=(fake,))
     processes.start("b", *node, "__name:=naomimic_b", "joint_states:=/b/joint_states")
     bad = processes.start("bad", *node, "__name:=naomimic_bad", "_rate:=0")
+    worse = processes.start("worse", *node, "__name:=naomimic_worse", "_speed:=fast")
     if has_rsp := ROBOT_STATE_PUBLISHER.exists():
         master.setParam("/test", "/robot_description", export_urdf(tmp_path / "nao.urdf").read_text())
         processes.start("rsp", ROBOT_STATE_PUBLISHER)
@@ -227,6 +228,7 @@ def test_node_imitates_openni_tf_and_robot_state_publisher_shows_it(roscore, ros
     assert "naoqi_bridge_msgs is not importable" in processes.log("b")
     assert "naoqi_bridge_msgs is not importable" not in processes.log("a")
     assert bad.wait(10) == 2 and "~rate must be in (0, 1000] Hz" in processes.log("bad")
+    assert worse.wait(10) == 2 and "~speed must be a float, got 'fast'" in processes.log("worse")
     if not has_rsp:
         pytest.skip(f"{ROBOT_STATE_PUBLISHER} is missing (apt-get install ros-robot-state-publisher): URDF not checked")
 

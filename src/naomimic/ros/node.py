@@ -106,14 +106,18 @@ class Settings:
     def read(cls, version: str | None, rate: float | None, user: str | None) -> Settings:
         """The command line's options, else the private ROS parameters, else the defaults; bad values
         raise ValueError."""
-        def get(name: str, given, field: str):
-            return given if given is not None else rospy.get_param(f"~{name}", getattr(cls, field))
+        def get(name: str, given, field: str, kind: type = str):
+            value = given if given is not None else rospy.get_param(f"~{name}", getattr(cls, field))
+            try:
+                return value if value is None else kind(value)
+            except (TypeError, ValueError):
+                raise ValueError(f"~{name} must be a {kind.__name__}, got {value!r}") from None
 
         user = get("user", user, "user")
-        settings = cls(str(get("robot_version", version, "version")), float(get("rate", rate, "rate")),
-                       None if user in (None, "", -1, "-1") else str(user), bool(get("smoothing", None, "smoothing")),
-                       bool(get("publish_naoqi_commands", None, "naoqi")), float(get("speed", None, "speed")),
-                       str(get("fixed_frame", None, "fixed_frame")))
+        settings = cls(get("robot_version", version, "version"), get("rate", rate, "rate", float),
+                       None if user in (None, "", "-1") else user, get("smoothing", None, "smoothing", bool),
+                       get("publish_naoqi_commands", None, "naoqi", bool), get("speed", None, "speed", float),
+                       get("fixed_frame", None, "fixed_frame"))
         if settings.version not in VERSIONS:
             raise ValueError(f"~robot_version {settings.version!r} is not one of {', '.join(VERSIONS)}")
         if not 0 < settings.rate <= 1000:  # Hz, as the command line's --rate
