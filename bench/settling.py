@@ -14,8 +14,8 @@ axis), so that every row is measured alike. Per phase:
   has); cost per tick: 1e4 /m^2 on the GCoM's offset from the support's centre and 100 /(m/s)^2 on its
   velocity, 1 /(rad/s)^2 on the torso's rotation rate and every joint's, 1e-3 /rad^2 on the joints'
   positions, R /rad^2 on the command's change from the settled one; the base's horizontal position,
-  on which nothing depends, left out. Its commands go to the servos as they are, or through the
-  safety layer.
+  on which nothing depends, left out. Its commands go to the servos as they are (MuJoCo clips them to
+  the joints' ranges, the servos' ctrlrange, and nothing else), or through the safety layer.
 Reported: settling in the 2 % band, overshoot, whether it fell, and the fastest commanded joint speed
 as a multiple of NAO's no-load speed (the safety layer allows 0.8).
 """
