@@ -118,6 +118,13 @@ def test_a_bad_option_exits_2_with_one_line_naming_it(args):
     assert args[-2 if args[-1][0] != "-" else -1] in lines[0]
 
 
+def test_version():
+    from importlib import metadata
+
+    run = naomimic("--version")
+    assert run.returncode == 0 and run.stdout.strip() == f"naomimic {metadata.version('naomimic')}"
+
+
 def test_formats_lists_the_readers():
     run = naomimic("formats")
     assert run.returncode == 0 and "bvh" in run.stdout and "amc" in run.stdout

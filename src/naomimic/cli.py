@@ -11,7 +11,7 @@ import json
 import os
 import sys
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from importlib import import_module
+from importlib import import_module, metadata
 from pathlib import Path
 
 from .errors import Diverged, InputError
@@ -187,6 +187,7 @@ def cmd_export_urdf(args: argparse.Namespace) -> int:
 
 def parser() -> argparse.ArgumentParser:
     p = Parser(prog="naomimic", description="NAO imitates human motion, and keeps its balance.")
+    p.add_argument("--version", action="version", version=f"naomimic {metadata.version('naomimic')}")
     sub = p.add_subparsers(dest="command", required=True)
     robot = argparse.ArgumentParser(add_help=False)
     robot.add_argument("--robot", choices=VERSIONS, default=DEFAULT_VERSION, help="NAO H25 version (default v6)")
