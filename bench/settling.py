@@ -137,11 +137,11 @@ class LQR:
         K[:, keep] = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
         return K
 
-    def controller(self, experiment: StepExperiment, command_weight: float, limited: bool) -> Callable[[], None]:
-        """Ticks from the tilted start: the command from the exact state, through the safety layer if
-        ``limited``."""
+    def controller(self, experiment: StepExperiment, K: np.ndarray, limited: bool) -> Callable[[], None]:
+        """Ticks from the tilted start: the command from the exact state by the gain ``K``, through the
+        safety layer if ``limited``."""
         retargeter: Retargeter = experiment.tilted(tilt_deg=TILT)
-        sim, K, dt = experiment.sim, self.gain(command_weight), 1.0 / experiment.rate
+        sim, dt = experiment.sim, 1.0 / experiment.rate
         state = np.zeros(2 * self.nv)
 
         def tick() -> None:
@@ -161,10 +161,11 @@ def table() -> list[str]:
     for phase, target in TARGET.items():
         experiment = StepExperiment(phase)
         judge, lqr = Judge(experiment), LQR(experiment)
+        gains = {r: lqr.gain(r) for r in COMMAND_WEIGHTS}
         runs = [("ankle strategy (PID)", f"safety layer, {a:g} rad/s^2", lambda a=a: ankle_strategy(experiment, a))
                 for a in ACCELERATIONS]
         runs += [(f"LQR, exact state, R = {r:g}", "safety layer" if limited else "unlimited",
-                  lambda r=r, limited=limited: lqr.controller(experiment, r, limited))
+                  lambda r=r, limited=limited: lqr.controller(experiment, gains[r], limited))
                  for r in COMMAND_WEIGHTS for limited in (False, True)]
         for controller, commands, start in runs:
             r, speed = judge.respond(start())

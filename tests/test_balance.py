@@ -335,7 +335,7 @@ class _Delegate:
     weight = property(lambda self: self._inner.weight)
     status = property(lambda self: self._inner.status)
 
-    def plan(self, human, measurement, dt, weight=Support.DOUBLE):
+    def plan(self, human, measurement, dt, weight):
         self.calls["plan"] += 1
         self._inner.plan(human, measurement, dt, weight)
 

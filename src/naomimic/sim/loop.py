@@ -108,9 +108,9 @@ def start(sim: Simulation, retargeter: Retargeter, frame: np.ndarray):
     m = sim.reset(ik.solve(place_feet(targets, floor, (True, True)), floor))
     balancer = retargeter.balancer
     if balancer is not None:
-        balancer.plan(Support.DOUBLE, m, 0.0)
+        balancer.plan(Support.DOUBLE, m, 0.0, Support.DOUBLE)
         m = sim.reset(balancer.solve(ik, targets, floor, m.q))
-        balancer.plan(Support.DOUBLE, m, 0.0)  # its first reading is of this pose
+        balancer.plan(Support.DOUBLE, m, 0.0, Support.DOUBLE)  # its first reading is of this pose
     retargeter.safety.reset(m.q)
     return m
 
