@@ -1,4 +1,4 @@
-"""What bounds the step responses' settling: the ankle strategy against a full-state LQR, one run.
+"""What bounds the step responses' settling: the ankle strategy against full-state controllers, one run.
 
     cd /work/main && .venv/bin/python bench/settling.py
 
@@ -8,32 +8,46 @@ horizontal offset from the settled CoM, over the CoM's height above the lowest s
 axis), so that every row is measured alike. Per phase:
 - the ankle strategy, gains as stored, through the safety layer as shipped (30 rad/s^2) and with its
   acceleration limit raised to 100 and 1000 rad/s^2;
-- the baseline, a full-state discrete LQR: MuJoCo's linearisation of the settled robot over one tick
+- the baselines, two full-state controllers on one linear model and one cost, fed the exact simulated
+  state (which no robot has). The model: MuJoCo's linearisation of the settled robot over one tick
   (`mujoco.mjd_transitionFD` per physics step, the command held over the tick's steps: A^s, sum A^i B),
-  the 11 leg servos' commands as its inputs and the exact simulated state fed back (which no robot
-  has); cost per tick: 1e4 /m^2 on the GCoM's offset from the support's centre and 100 /(m/s)^2 on its
-  velocity, 1 /(rad/s)^2 on the torso's rotation rate and every joint's, 1e-3 /rad^2 on the joints'
-  positions, R /rad^2 on the command's change from the settled one; the base's horizontal position,
-  on which nothing depends, left out. Its commands go to the servos as they are (MuJoCo clips them to
-  the joints' ranges, the servos' ctrlrange, and nothing else), or through the safety layer.
-Reported: settling in the 2 % band, overshoot, whether it fell, and the fastest commanded joint speed
-as a multiple of NAO's no-load speed (the safety layer allows 0.8).
+  the 11 leg servos' commands as its inputs, the joints' friction loss left out (linearised at rest it
+  acts as a stiff damper, and the model then misses the first tick's velocities by ~0.01 rad/s and its
+  fifth's by ~0.14), the base's horizontal position, on which nothing depends, left out. The cost per
+  tick: POSITION_WEIGHT on the GCoM's offset from the support's centre, 100 /(m/s)^2 on its velocity,
+  1 /(rad/s)^2 on the torso's rotation rate and every joint's, 1e-3 /rad^2 on the joints' positions,
+  R /rad^2 on the command's offset from the settled one.
+  - LQR: the cost's infinite-horizon optimum, its commands sent as they are (MuJoCo clips them to the
+    joints' ranges, the servos' ctrlrange, and nothing else) or through the safety layer;
+  - MPC: the same cost over a HORIZON of ticks, the LQR's cost-to-go after it, re-planned every tick
+    (a QP, Clarabel) within the limits the safety layer keeps (0.8 x no-load speed, 30 rad/s^2, the
+    joint ranges) and with the centre of pressure inside the support polygon's bounding rectangle in the
+    sole's frame, MARGIN of its half-size from the edges. The centre of pressure is linear in the state:
+    p = c - (L_O' rate) / (m g), rotated, with c the CoM and L_O the angular momentum about the support's
+    centre on the floor; a model without it plans torques that lift a sole's toes in 70 ms (the floor
+    cannot pull). Its commands go to the servos as planned.
+Reported: settling in the 2 % band, overshoot, whether it fell, the fastest commanded joint speed as a
+multiple of NAO's no-load speed (the safety layer allows 0.8) and the largest commanded joint
+acceleration (the safety layer allows 30 rad/s^2); for the MPC, its median solve time per tick.
 """
 
 from __future__ import annotations
 
 import math
 import os
+import time
 from collections.abc import Callable
 
+import clarabel
 import mujoco
 import numpy as np
 import scipy.linalg
+import scipy.sparse as sparse
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from naomimic.pipeline import Retargeter  # noqa: E402
-from naomimic.safety import MAX_ACCELERATION, SafetyLayer  # noqa: E402
+from naomimic.safety import MAX_ACCELERATION, SPEED_FRACTION, SafetyLayer  # noqa: E402
 from naomimic.sim.step_response import StepExperiment, StepResponse  # noqa: E402
 
 from balance import TARGET  # noqa: E402
@@ -42,13 +56,17 @@ TILT = 4.0  # deg
 DURATION = 3.0  # s after the release
 ACCELERATIONS = (MAX_ACCELERATION, 100.0, 1000.0)  # rad/s^2
 COMMAND_WEIGHTS = (1.0, 30.0)  # R, /rad^2
-# LQR's leg inputs: RHipYawPitch follows LHipYawPitch (one motor)
+POSITION_WEIGHT = 7e4  # /m^2, on the GCoM's offset
+HORIZON = 30  # ticks
+MARGIN = 0.1  # of the support rectangle's half-size
+GRAVITY = 9.81  # m/s^2
+# the controllers' inputs: RHipYawPitch follows LHipYawPitch (one motor)
 LEGS = ("LHipYawPitch", "LHipRoll", "LHipPitch", "LKneePitch", "LAnklePitch", "LAnkleRoll",
         "RHipRoll", "RHipPitch", "RKneePitch", "RAnklePitch", "RAnkleRoll")
 
 
 class Judge:
-    """theta of the true CoM from the settled one, and the commands' fastest joint speed."""
+    """theta of the true CoM from the settled one, and the commands' fastest joint speed and acceleration."""
 
     def __init__(self, experiment: StepExperiment):
         sim = experiment.sim
@@ -59,21 +77,25 @@ class Judge:
         self.height = self.com[2] - sim.sole_heights().min()
         self.no_load = sim.robot.max_velocity
 
-    def respond(self, tick: Callable[[], None]) -> tuple[StepResponse, float]:
-        """The response of ``tick`` (one control tick each call, from the tilted start), and its peak
-        commanded speed (x no-load)."""
-        times, theta, speed = [], [], 0.0
+    def respond(self, tick: Callable[[], None]) -> tuple[StepResponse, float, float]:
+        """The response of ``tick`` (one control tick each call, from the tilted start), its peak
+        commanded speed (x no-load) and acceleration (rad/s^2)."""
+        times, theta, speed, acceleration = [], [], 0.0, 0.0
+        velocity = np.zeros_like(self.sim.command)  # the tilt is held still before the release
         for k in range(round(DURATION / self.dt)):
             before = self.sim.command.copy()
             tick()
-            speed = max(speed, float(np.max(np.abs(self.sim.command - before) / self.dt / self.no_load)))
+            now = (self.sim.command - before) / self.dt
+            speed = max(speed, float(np.max(np.abs(now) / self.no_load)))
+            acceleration = max(acceleration, float(np.max(np.abs(now - velocity))) / self.dt)
+            velocity = now
             times.append(k * self.dt)
             theta.append(math.atan2((self.sim.data.subtree_com[self.torso] - self.com)[self.axis], self.height))
             if self.sim.fallen():
                 break
         response = StepResponse(self.phase, True, math.radians(TILT), np.array(times), np.array(theta),
                                 self.sim.fallen())
-        return response, speed
+        return response, speed, acceleration
 
 
 def ankle_strategy(experiment: StepExperiment, acceleration: float) -> Callable[[], None]:
@@ -86,91 +108,222 @@ def ankle_strategy(experiment: StepExperiment, acceleration: float) -> Callable[
     return lambda: experiment.tick(retargeter)
 
 
-class LQR:
-    """The full-state LQR about the robot settled in the experiment's phase."""
+class Model:
+    """The linear model about the robot settled in the experiment's phase, over one tick: x' = A x + B u,
+    x the state's offset from the settled one (tangent space, the base's horizontal position left out),
+    u the leg commands' offset from the settled ones; the GCoM's offset from the support's centre
+    ``gcom`` x (m, the sole frame), and the centre of pressure's, ``cop0`` + ``gcom`` x + ``cop_rate``
+    (x' - x), to be kept within [``lower``, ``upper``]."""
 
     def __init__(self, experiment: StepExperiment):
         sim = experiment.sim
         m, d = sim.model, sim.data
         experiment.restore()
+        self.sim, self.dt = sim, 1.0 / experiment.rate
         self.qpos, self.command = d.qpos.copy(), sim.command.copy()
         names = sim.robot.joint_names
         self.legs = [names.index(n) for n in LEGS]
         self.hips = names.index("LHipYawPitch"), names.index("RHipYawPitch")
-        nv, steps = m.nv, round(1.0 / experiment.rate / m.opt.timestep)
+        nv, steps = m.nv, round(self.dt / m.opt.timestep)
+        self.keep = np.r_[2:2 * nv]
         A, B = np.zeros((2 * nv, 2 * nv)), np.zeros((2 * nv, m.nu))
         saved = sim.save()
+        flags = m.opt.disableflags
+        m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_FRICTIONLOSS
         mujoco.mjd_transitionFD(m, d, 1e-6, True, A, B, None, None)
+        m.opt.disableflags = flags
         sim.load(saved)
         B = B[:, [m.actuator(n).id for n in LEGS]]
-        self.A = np.linalg.matrix_power(A, steps)
-        self.B = sum(np.linalg.matrix_power(A, i) for i in range(steps)) @ B
-        self.gcom = self._gcom_jacobian(experiment)
-        self.nv = nv
+        keep = np.ix_(self.keep, self.keep)
+        self.A = np.linalg.matrix_power(A, steps)[keep]
+        self.B = (sum(np.linalg.matrix_power(A, i) for i in range(steps)) @ B)[self.keep]
+        self._support(experiment.phase.startswith("single"))
 
-    @staticmethod
-    def _gcom_jacobian(experiment: StepExperiment) -> np.ndarray:
-        """(2, nv): the GCoM's offset from the support's centre (the stance sole's, or both soles')."""
-        m, d = experiment.sim.model, experiment.sim.data
-        com, sole = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+    def _support(self, single: bool) -> None:
+        """The GCoM's and the centre of pressure's rows, and the support rectangle, at the settled state."""
+        m, d = self.sim.model, self.sim.data
+        nv = m.nv
+        soles = ("LSole",) if single else ("LSole", "RSole")
+        frame = d.site_xmat[m.site("LSole").id].reshape(3, 3)[:2, :2]
+        corners = np.vstack([(d.site_xpos[m.site(s).id][:2] + self.sim.robot.sole_corners(s[0])
+                              @ d.site_xmat[m.site(s).id].reshape(3, 3)[:2, :2].T) @ frame for s in soles])
+        lower, upper = corners.min(axis=0), corners.max(axis=0)
+        centre, half = (lower + upper) / 2, (upper - lower) / 2
+        self.lower, self.upper = -(1.0 - MARGIN) * half, (1.0 - MARGIN) * half
+        origin = np.append(frame @ centre, d.site_xpos[m.site("LSole").id][2])
+        com, sole = np.zeros((3, nv)), np.zeros((3, nv))
         mujoco.mj_jacSubtreeCom(m, d, com, m.body("torso").id)
-        soles = ("LSole",) if experiment.phase.startswith("single") else ("LSole", "RSole")
         for name in soles:
-            J = np.zeros((3, m.nv))
+            J = np.zeros((3, nv))
             mujoco.mj_jacSite(m, d, J, None, m.site(name).id)
             sole += J / len(soles)
-        return (com - sole)[:2]
+        momentum, jp, jr = np.zeros((3, nv)), np.zeros((3, nv)), np.zeros((3, nv))
+        for body in range(1, m.nbody):  # L_O = sum m_i (r_i - O) x v_i + I_i w_i
+            mujoco.mj_jacBodyCom(m, d, jp, jr, body)
+            r, R = d.xipos[body] - origin, d.ximat[body].reshape(3, 3)
+            skew = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+            momentum += m.body_mass[body] * skew @ jp + R @ np.diag(m.body_inertia[body]) @ R.T @ jr
+        weight = self.sim.robot.total_mass * GRAVITY
+        self.jacobian = frame.T @ (com - sole)[:2]  # (2, nv): the GCoM's offset
+        rate = frame.T @ np.vstack([-momentum[1], momentum[0]]) / (weight * self.dt)
+        self.gcom = np.hstack([self.jacobian, np.zeros((2, nv))])[:, self.keep]
+        self.cop_rate = np.hstack([np.zeros((2, nv)), rate])[:, self.keep]
+        self.cop0 = frame.T @ d.subtree_com[m.body("torso").id][:2] - centre
 
-    def gain(self, command_weight: float) -> np.ndarray:
-        """K (11, 2 nv): the command's change = -K (state - settled state)."""
-        nv, J = self.nv, self.gcom
+    def state(self) -> np.ndarray:
+        """x: the simulator's state now, from the settled one."""
+        m, d, nv = self.sim.model, self.sim.data, self.sim.model.nv
+        x = np.zeros(2 * nv)
+        mujoco.mj_differentiatePos(m, x[:nv], 1.0, self.qpos, d.qpos)
+        x[nv:] = d.qvel
+        return x[self.keep]
+
+    def cost(self, command_weight: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(Q, R, P): the cost's weights per tick (module docstring) and the infinite horizon's
+        cost-to-go x' P x."""
+        nv, J = self.sim.model.nv, self.jacobian
         Q = np.zeros((2 * nv, 2 * nv))
-        Q[:nv, :nv] = 1e4 * J.T @ J
+        Q[:nv, :nv] = POSITION_WEIGHT * J.T @ J
         Q[nv:, nv:] = 100.0 * J.T @ J
         Q[nv + 3:, nv + 3:] += np.eye(nv - 3)
         Q[6:nv, 6:nv] += 1e-3 * np.eye(nv - 6)
-        keep = np.r_[2:2 * nv]
-        A, B, Q = self.A[np.ix_(keep, keep)], self.B[keep], Q[np.ix_(keep, keep)]
+        Q = Q[np.ix_(self.keep, self.keep)]
         R = command_weight * np.eye(len(LEGS))
-        P = scipy.linalg.solve_discrete_are(A, B, Q, R)
-        K = np.zeros((len(LEGS), 2 * nv))
-        K[:, keep] = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
-        return K
+        return Q, R, scipy.linalg.solve_discrete_are(self.A, self.B, Q, R)
 
-    def controller(self, experiment: StepExperiment, K: np.ndarray, limited: bool) -> Callable[[], None]:
-        """Ticks from the tilted start: the command from the exact state by the gain ``K``, through the
-        safety layer if ``limited``."""
-        retargeter: Retargeter = experiment.tilted(tilt_deg=TILT)
-        sim, dt = experiment.sim, 1.0 / experiment.rate
-        state = np.zeros(2 * self.nv)
+    def send(self, u: np.ndarray) -> None:
+        """One tick of the settled command plus ``u`` on the legs, sent as it is."""
+        command = self.command.copy()
+        command[self.legs] += u
+        command[self.hips[1]] = command[self.hips[0]]
+        self.sim.step(command, self.dt)
+
+
+def lqr(model: Model, command_weight: float) -> np.ndarray:
+    """K (11, n): the cost's optimal commands u = -K x."""
+    _, R, P = model.cost(command_weight)
+    A, B = model.A, model.B
+    return np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+
+
+def lqr_ticks(experiment: StepExperiment, model: Model, K: np.ndarray, limited: bool) -> Callable[[], None]:
+    """Ticks from the tilted start: u = -K x from the exact state, through the safety layer if ``limited``."""
+    retargeter: Retargeter = experiment.tilted(tilt_deg=TILT)
+    sim = experiment.sim
+
+    def tick() -> None:
+        command = model.command.copy()
+        command[model.legs] -= K @ model.state()
+        command[model.hips[1]] = command[model.hips[0]]
+        sim.step(retargeter.safety(command, model.dt) if limited else command, model.dt)
+
+    return tick
+
+
+class MPC:
+    """The cost over ``HORIZON`` ticks plus the cost-to-go P, within the limits, as a condensed QP in the
+    commands U = (u_0 .. u_N-1): the predictions X = Phi x0 + G U. Constraints: speed |u_k - u_k-1| <=
+    v_max dt, acceleration |u_k - 2 u_k-1 + u_k-2| <= a_max dt^2, the joint ranges, and the centre of
+    pressure p_k = p0 + C x_k + D (x_k+1 - x_k) within the support rectangle."""
+
+    def __init__(self, model: Model, command_weight: float = 1.0):
+        self.model = model
+        A, B, N = model.A, model.B, HORIZON
+        n, m = B.shape
+        Q, R, P = model.cost(command_weight)
+        powers = [np.eye(n)]
+        for _ in range(N):
+            powers.append(A @ powers[-1])
+        Phi = np.vstack(powers[1:])
+        G = np.zeros((N * n, N * m))
+        for k in range(N):
+            for j in range(k + 1):
+                G[k * n:(k + 1) * n, j * m:(j + 1) * m] = powers[k - j] @ B
+        weights = scipy.linalg.block_diag(*([Q] * (N - 1) + [P]))
+        self.hessian = sparse.csc_matrix(np.triu(G.T @ weights @ G + np.kron(np.eye(N), R)))
+        self.linear = G.T @ weights @ Phi  # q = linear @ x0
+        # x_k for k = 0 .. N-1 (x_0 = x0): the rows before the last of Phi, G
+        before_Phi = np.vstack([np.eye(n), Phi[:-n]])
+        before_G = np.vstack([np.zeros((n, N * m)), G[:-n]])
+        C, D = model.gcom - model.cop_rate, model.cop_rate
+        self.cop_x = np.kron(np.eye(N), C) @ before_Phi + np.kron(np.eye(N), D) @ Phi
+        cop_u = np.kron(np.eye(N), C) @ before_G + np.kron(np.eye(N), D) @ G
+        first = np.eye(N) - np.eye(N, k=-1)
+        rows = sparse.vstack([sparse.kron(first, sparse.eye(m)), sparse.kron(first @ first, sparse.eye(m)),
+                              sparse.eye(N * m), sparse.csc_matrix(cop_u)])
+        self.rows = sparse.vstack([rows, -rows]).tocsc()
+        robot, legs = model.sim.robot, model.legs
+        dt = model.dt
+        self.speed = np.tile(robot.max_velocity[legs] * SPEED_FRACTION * dt, N)
+        self.acceleration = np.full(N * m, MAX_ACCELERATION * dt * dt)
+        self.range = (np.tile(robot.lower[legs] - model.command[legs], N),
+                      np.tile(robot.upper[legs] - model.command[legs], N))
+        self.cop = (np.tile(model.lower - model.cop0, N), np.tile(model.upper - model.cop0, N))
+        self.settings = clarabel.DefaultSettings()
+        self.settings.verbose = False
+        self.cone = [clarabel.NonnegativeConeT(self.rows.shape[0])]
+        self.solves: list[float] = []
+
+    def plan(self, x0: np.ndarray, last: np.ndarray, before: np.ndarray) -> np.ndarray | None:
+        """U (N, m) from the state ``x0`` and the last two commands sent (``last``, ``before`` it);
+        None if the QP has no solution."""
+        m = len(last)
+        shift1, shift2 = np.zeros_like(self.speed), np.zeros_like(self.speed)
+        shift1[:m] = last
+        shift2[:m], shift2[m:2 * m] = 2.0 * last - before, -last
+        cop = self.cop_x @ x0
+        upper = np.concatenate([shift1 + self.speed, shift2 + self.acceleration, self.range[1], self.cop[1] - cop])
+        lower = np.concatenate([shift1 - self.speed, shift2 - self.acceleration, self.range[0], self.cop[0] - cop])
+        started = time.perf_counter()
+        solution = clarabel.DefaultSolver(self.hessian, self.linear @ x0, self.rows, np.concatenate([upper, -lower]),
+                                          self.cone, self.settings).solve()
+        self.solves.append(time.perf_counter() - started)
+        if solution.status not in (clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved):
+            return None
+        return np.array(solution.x).reshape(-1, m)
+
+    def ticks(self, experiment: StepExperiment) -> Callable[[], None]:
+        """Ticks from the tilted start, re-planned each tick; where a QP fails, the last plan goes on."""
+        model = self.model
+        experiment.tilted(tilt_deg=TILT)
+        last = model.sim.command[model.legs] - model.command[model.legs]  # held: before = last
+        sent = [last, last]
+        plan: list[np.ndarray] = []
 
         def tick() -> None:
-            mujoco.mj_differentiatePos(sim.model, state[:self.nv], 1.0, self.qpos, sim.data.qpos)
-            state[self.nv:] = sim.data.qvel
-            command = self.command.copy()
-            command[self.legs] += -K @ state
-            command[self.hips[1]] = command[self.hips[0]]
-            sim.step(retargeter.safety(command, dt) if limited else command, dt)
+            nonlocal plan
+            fresh = self.plan(model.state(), sent[-1], sent[-2])
+            plan = list(fresh) if fresh is not None else plan[1:] or [sent[-1]]
+            u = plan[0]
+            model.send(u)
+            sent.append(u)
+            del sent[0]
 
         return tick
 
 
 def table() -> list[str]:
     rows = ["| phase | controller | commands | settling (s) | overshoot | fell | peak command speed (x no-load) "
-            "| target (s) |", "|---|---|---|---|---|---|---|---|"]
+            "| peak command acceleration (rad/s^2) | target (s) |", "|---|---|---|---|---|---|---|---|---|"]
+    solves = []
     for phase, target in TARGET.items():
         experiment = StepExperiment(phase)
-        judge, lqr = Judge(experiment), LQR(experiment)
-        gains = {r: lqr.gain(r) for r in COMMAND_WEIGHTS}
+        judge, model = Judge(experiment), Model(experiment)
+        gains = {r: lqr(model, r) for r in COMMAND_WEIGHTS}
+        mpc = MPC(model)
         runs = [("ankle strategy (PID)", f"safety layer, {a:g} rad/s^2", lambda a=a: ankle_strategy(experiment, a))
                 for a in ACCELERATIONS]
         runs += [(f"LQR, exact state, R = {r:g}", "safety layer" if limited else "unlimited",
-                  lambda r=r, limited=limited: lqr.controller(experiment, gains[r], limited))
+                  lambda r=r, limited=limited: lqr_ticks(experiment, model, gains[r], limited))
                  for r in COMMAND_WEIGHTS for limited in (False, True)]
+        runs.append((f"MPC, exact state, R = 1, {HORIZON} ticks", "planned within the limits, sent as planned",
+                     lambda: mpc.ticks(experiment)))
         for controller, commands, start in runs:
-            r, speed = judge.respond(start())
+            r, speed, acceleration = judge.respond(start())
             rows.append(f"| {phase} | {controller} | {commands} | {r.settling_time:.2f} | {100 * r.overshoot:.0f} % "
-                        f"| {'yes' if r.fell else 'no'} | {speed:.1f} | <= {target} |")
+                        f"| {'yes' if r.fell else 'no'} | {speed:.1f} | {acceleration:.0f} | <= {target} |")
+        solves += mpc.solves
+    rows.append(f"\nMPC: median solve {1e3 * np.median(solves):.0f} ms per {1e3 * model.dt:.0f} ms tick.")
     return rows
 
 
