@@ -9,8 +9,9 @@ axis), so that every row is measured alike. Per phase:
 - the ankle strategy, gains as stored, through the safety layer as shipped (30 rad/s^2) and with its
   acceleration limit raised to 100 and 1000 rad/s^2;
 - the baselines, two full-state controllers on one linear model and one cost, fed the exact simulated
-  state (which no robot has). The model: MuJoCo's linearisation of the settled robot over one tick
-  (`mujoco.mjd_transitionFD` per physics step, the command held over the tick's steps: A^s, sum A^i B),
+  state (which no robot has; the MPC also the state estimated from the readings). The model: MuJoCo's
+  linearisation of the settled robot over one tick (`mujoco.mjd_transitionFD` per physics step, the
+  command held over the tick's steps: A^s, sum A^i B),
   the 11 leg servos' commands as its inputs, the joints' friction loss left out (linearised at rest it
   acts as a stiff damper, and the model then misses the first tick's velocities by ~0.01 rad/s and its
   fifth's by ~0.14), the base's horizontal position, on which nothing depends, left out. The cost per
@@ -23,9 +24,11 @@ axis), so that every row is measured alike. Per phase:
     (a QP, Clarabel) within the limits the safety layer keeps (0.8 x no-load speed, 30 rad/s^2, the
     joint ranges) and with the centre of pressure inside the support polygon's bounding rectangle in the
     sole's frame, MARGIN of its half-size from the edges. The centre of pressure is linear in the state:
-    p = c - (L_O' rate) / (m g), rotated, with c the CoM and L_O the angular momentum about the support's
-    centre on the floor; a model without it plans torques that lift a sole's toes in 70 ms (the floor
-    cannot pull). Its commands go to the servos as planned.
+    p = c + (-dL_y/dt, dL_x/dt) / (m g) in the floor's axes, with c the CoM and L the angular momentum
+    about the support's centre on the floor; a model without it plans torques that lift a sole's toes
+    in 70 ms (the floor cannot pull). Its commands go to the servos as planned. It plans from the exact
+    state, or from the state estimated from the robot's readings (`Estimator`: encoders, IMU orientation
+    and gyro, read exact, as the ankle strategy's rows read them).
 Reported: settling in the 2 % band, overshoot, whether it fell, the fastest commanded joint speed as a
 multiple of NAO's no-load speed (the safety layer allows 0.8) and the largest commanded joint
 acceleration (the safety layer allows 30 rad/s^2); for the MPC, its median solve time per tick.
@@ -191,12 +194,12 @@ class Model:
         R = command_weight * np.eye(len(LEGS))
         return Q, R, scipy.linalg.solve_discrete_are(self.A, self.B, Q, R)
 
-    def send(self, u: np.ndarray) -> None:
+    def send(self, u: np.ndarray):
         """One tick of the settled command plus ``u`` on the legs, sent as it is."""
         command = self.command.copy()
         command[self.legs] += u
         command[self.hips[1]] = command[self.hips[0]]
-        self.sim.step(command, self.dt)
+        return self.sim.step(command, self.dt)
 
 
 def lqr(model: Model, command_weight: float) -> np.ndarray:
@@ -218,6 +221,41 @@ def lqr_ticks(experiment: StepExperiment, model: Model, K: np.ndarray, limited: 
         sim.step(retargeter.safety(command, model.dt) if limited else command, model.dt)
 
     return tick
+
+
+class Estimator:
+    """The model's state from what a NAO measures: the joints from the encoders, the torso's orientation
+    from the IMU, the base placed so that the support's soles stay where they settled (the feet do not
+    slide), the velocities by one tick's difference, except the torso's rotation rate: the gyro's."""
+
+    def __init__(self, model: Model, single: bool):
+        m = model.sim.model
+        self.model, self.data = model, mujoco.MjData(m)
+        names = model.sim.robot.joint_names
+        self.joints = [i for i, n in enumerate(names) if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) >= 0]
+        self.qpos = np.array([m.joint(names[i]).qposadr[0] for i in self.joints])
+        self.soles = [m.site(s).id for s in (("LSole",) if single else ("LSole", "RSole"))]
+        self.data.qpos[:] = model.qpos
+        mujoco.mj_kinematics(m, self.data)
+        self.anchor = self.data.site_xpos[self.soles].mean(axis=0)
+        self.previous: np.ndarray | None = None
+
+    def __call__(self, measurement) -> np.ndarray:
+        """x from one `Measurement`."""
+        m, d, model = self.model.sim.model, self.data, self.model
+        nv = m.nv
+        d.qpos[self.qpos] = measurement.q[self.joints]
+        mujoco.mju_mat2Quat(d.qpos[3:7], measurement.torso.ravel())
+        d.qpos[:3] = 0.0
+        mujoco.mj_kinematics(m, d)
+        d.qpos[:3] = self.anchor - d.site_xpos[self.soles].mean(axis=0)
+        x = np.zeros(2 * nv)
+        mujoco.mj_differentiatePos(m, x[:nv], 1.0, model.qpos, d.qpos)
+        if self.previous is not None:
+            mujoco.mj_differentiatePos(m, x[nv:], model.dt, self.previous, d.qpos)
+        x[nv + 3:nv + 6] = measurement.gyro
+        self.previous = d.qpos.copy()
+        return x[model.keep]
 
 
 class MPC:
@@ -282,20 +320,23 @@ class MPC:
             return None
         return np.array(solution.x).reshape(-1, m)
 
-    def ticks(self, experiment: StepExperiment) -> Callable[[], None]:
-        """Ticks from the tilted start, re-planned each tick; where a QP fails, the last plan goes on."""
+    def ticks(self, experiment: StepExperiment, estimated: bool) -> Callable[[], None]:
+        """Ticks from the tilted start, re-planned each tick from the exact state or, if ``estimated``, from
+        the `Estimator`'s; where a QP fails, the last plan goes on."""
         model = self.model
         experiment.tilted(tilt_deg=TILT)
+        estimate = Estimator(model, experiment.phase.startswith("single")) if estimated else None
+        measurement = experiment.m
         last = model.sim.command[model.legs] - model.command[model.legs]  # held: before = last
         sent = [last, last]
         plan: list[np.ndarray] = []
 
         def tick() -> None:
-            nonlocal plan
-            fresh = self.plan(model.state(), sent[-1], sent[-2])
+            nonlocal plan, measurement
+            fresh = self.plan(estimate(measurement) if estimate else model.state(), sent[-1], sent[-2])
             plan = list(fresh) if fresh is not None else plan[1:] or [sent[-1]]
             u = plan[0]
-            model.send(u)
+            measurement = model.send(u)
             sent.append(u)
             del sent[0]
 
@@ -316,8 +357,9 @@ def table() -> list[str]:
         runs += [(f"LQR, exact state, R = {r:g}", "safety layer" if limited else "unlimited",
                   lambda r=r, limited=limited: lqr_ticks(experiment, model, gains[r], limited))
                  for r in COMMAND_WEIGHTS for limited in (False, True)]
-        runs.append((f"MPC, exact state, R = 1, {HORIZON} ticks", "planned within the limits, sent as planned",
-                     lambda: mpc.ticks(experiment)))
+        runs += [(f"MPC, {state} state, R = 1, {HORIZON} ticks", "planned within the limits, sent as planned",
+                  lambda estimated=estimated: mpc.ticks(experiment, estimated))
+                 for state, estimated in (("exact", False), ("estimated", True))]
         for controller, commands, start in runs:
             r, speed, acceleration = judge.respond(start())
             rows.append(f"| {phase} | {controller} | {commands} | {r.settling_time:.2f} | {100 * r.overshoot:.0f} % "
