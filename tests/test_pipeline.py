@@ -53,7 +53,7 @@ def test_retargeted_motion_respects_every_robot_limit(motion):
     v = np.diff(traj.q, axis=0) / dt
     assert np.all(np.abs(v) <= ROBOT.max_velocity * SPEED_FRACTION + 1e-9)
     a = np.diff(v, axis=0) / dt[1:]
-    assert np.all(np.abs(a[:, FREE]) <= MAX_ACCELERATION * 1.0001 + 1e-6)
+    assert np.all(np.abs(a) <= MAX_ACCELERATION * 1.0001 + 1e-6)
     s = traj.summary()
     assert s["frames"] == len(motion) and s["mean_direction_similarity"] > 0.95
 
@@ -68,25 +68,46 @@ def test_the_robot_follows_the_built_in_motion(motion):
     assert at("LKneePitch", 17.0) > 1.0 and at("RKneePitch", 17.0) > 1.0  # squat
 
 
-# where a coupled range moves with its leader joint, the follower's position limit wins over its acceleration limit
-FOLLOWERS = [ROBOT.index(n) for n in ("HeadPitch", "LAnkleRoll", "RAnkleRoll")]
-FREE = [i for i in range(26) if i not in FOLLOWERS]
+def assert_within_every_limit(commands: np.ndarray, dt: float) -> None:
+    """Commands (N, 26) one step of ``dt`` apart: the joint and coupled ranges, the speed and the
+    acceleration limits of every joint, followers included, and the hips' one motor."""
+    v = np.diff(commands, axis=0) / dt
+    assert within_limits(commands, ROBOT).all()
+    assert np.all(np.abs(v) <= ROBOT.max_velocity * SPEED_FRACTION + 1e-9)
+    assert np.all(np.abs(np.diff(v, axis=0)) <= MAX_ACCELERATION * dt + 1e-9)
+    np.testing.assert_array_equal(commands[:, ROBOT.index("RHipYawPitch")], commands[:, ROBOT.index("LHipYawPitch")])
 
 
-@given(st.lists(st.floats(-3, 3), min_size=26, max_size=26), st.floats(0.001, 0.1))
+@given(st.lists(st.lists(st.floats(-3, 3), min_size=26, max_size=26), min_size=1, max_size=4),
+       st.floats(0.001, 0.1), st.integers(1, 12))
 @settings(max_examples=200, deadline=None)
-def test_safety_never_exceeds_position_speed_or_acceleration_limits(target, dt):
+def test_safety_never_exceeds_position_speed_or_acceleration_limits(targets, dt, hold):
+    """Targets anywhere, each held for ``hold`` steps, so that joints are caught moving when the next comes."""
     layer = SafetyLayer(ROBOT)
-    layer.reset(np.clip(np.zeros(26), ROBOT.lower, ROBOT.upper))
-    q_prev, v_prev = layer.q.copy(), np.zeros(26)
-    for _ in range(5):
-        q = layer(np.array(target), dt)
-        v = (q - q_prev) / dt
-        assert within_limits(q, ROBOT)
-        assert np.all(np.abs(v) <= ROBOT.max_velocity * SPEED_FRACTION + 1e-9)
-        assert np.all(np.abs(v - v_prev)[FREE] <= MAX_ACCELERATION * dt + 1e-9)
-        assert q[ROBOT.index("RHipYawPitch")] == q[ROBOT.index("LHipYawPitch")]
-        q_prev, v_prev = q, v
+    layer.reset(clip_to_limits(np.zeros(26), ROBOT))
+    rest = [layer.q.copy()] * 2
+    commands = rest + [layer(np.array(target), dt) for target in targets for _ in range(hold)]
+    assert_within_every_limit(np.array(commands), dt)
+
+
+@pytest.mark.parametrize("side", "LR")
+def test_a_coupled_range_never_pushes_its_follower_past_its_limits(side):
+    """AnklePitch already swinging at 4 rad/s towards its end, where the AnkleRoll range is 0.12 rad wide,
+    with the roll at rest 0.77 rad in: the pitch waits for the roll instead of the range pushing the roll
+    (it was, at up to 1.8 x its speed limit and 530 rad/s^2, on CMU 131_01)."""
+    pitch, roll = ROBOT.index(f"{side}AnklePitch"), ROBOT.index(f"{side}AnkleRoll")
+    start, speed = np.zeros(26), np.zeros(26)
+    start[pitch], speed[pitch] = -0.1, -4.0
+    start[roll] = ROBOT.upper[roll] if side == "L" else ROBOT.lower[roll]
+    start = clip_to_limits(start, ROBOT)
+    layer = SafetyLayer(ROBOT)
+    layer.reset(start, speed)
+    target = start.copy()
+    target[pitch] = ROBOT.lower[pitch]
+    dt = 1 / 120
+    commands = np.array([layer(target, dt) for _ in range(240)])
+    assert_within_every_limit(np.vstack([start - speed * dt, start, commands]), dt)
+    np.testing.assert_allclose(commands[-1], clip_to_limits(target, ROBOT), atol=1e-9)  # and it gets there
 
 
 def test_safety_reaches_a_reachable_target_and_stops():

@@ -9,8 +9,14 @@ Per joint and per command interval dt, from the last command (q, v) towards a ta
     v      = clip(v_des, v - a_max dt, v + a_max dt)             (acceleration limit)
     q     <- clip(q + v dt) to the joint range, then to the coupled range (AnkleRoll(AnklePitch),
               HeadPitch(HeadYaw)); RHipYawPitch = LHipYawPitch (one motor).
-Position limits come first: a coupled range moves with its leader, and where it pushes the follower
-(HeadPitch, AnkleRoll) that follower's acceleration limit yields to its range.
+A coupled range moves with its leader (AnklePitch, HeadYaw). So that it never has to push its follower
+(AnkleRoll, HeadPitch) faster than the follower may move, each step keeps the pair able to stop within it:
+the range over the leader's stopping path (braking at a_max from the new (q, v): q + sign(v) (v^2 /
+(2 a_max) + |v| dt / 2)) must hold the follower's whole stopping path. Where the two joints' steps
+would break that, both are moved from their steps towards braking (the speeds nearest zero their
+acceleration limits allow), on a 9 x 9 grid, as little as keeps it. Braking both from a pair that kept
+it keeps it, so only a target given while a joint was already outside its coupled range (as at
+`reset`) can leave no way out; then position limits come first and the follower is put in the range.
 v_max is the description's no-load speed times ``speed_fraction`` (the no-load speed is not reachable
 under load, nao_facts.md section 3); a_max is a project choice (NAOqi documents none): 30 rad/s^2
 reaches the fastest joint's speed in ~0.2 s.
@@ -31,6 +37,62 @@ MAX_ACCELERATION = 30.0  # rad/s^2, all joints
 
 
 @numba.njit(cache=True)
+def stop(q, v, amax, dt, lower, upper):
+    """Where a joint at ``q`` moving at ``v`` comes to rest braking at ``amax`` in steps of ``dt``, within
+    [lower, upper]."""
+    return clamp(q + math.copysign(v * v / (2.0 * amax) + abs(v) * dt / 2.0, v), lower, upper)
+
+
+@numba.njit(cache=True)
+def narrowest(table, a, b):
+    """(lo, hi): the intersection of the coupled ranges at the leader's positions from ``a`` to ``b`` (at
+    the two and at the table's rows between them: the bounds are linear in between)."""
+    lo, hi = coupled_range(table, a)
+    lo_b, hi_b = coupled_range(table, b)
+    lo, hi = max(lo, lo_b), min(hi, hi_b)
+    for row in range(table.shape[0]):
+        if min(a, b) < table[row, 0] < max(a, b):
+            lo, hi = max(lo, table[row, 1]), min(hi, table[row, 2])
+    return lo, hi
+
+
+@numba.njit(cache=True)
+def stoppable(table, leader, follower, q, v, new_leader, new_follower, dt, lower, upper, amax):
+    """Whether the pair, stepped from (q, v) to the new positions, can brake to a stop with the coupled
+    range over the leader's stopping path holding the follower's (to 1e-12 rad)."""
+    l_speed, f_speed = (new_leader - q[leader]) / dt, (new_follower - q[follower]) / dt
+    l_stop = stop(new_leader, l_speed, amax[leader], dt, lower[leader], upper[leader])
+    f_stop = stop(new_follower, f_speed, amax[follower], dt, lower[follower], upper[follower])
+    lo, hi = narrowest(table, new_leader, l_stop)
+    return lo - 1e-12 <= min(new_follower, f_stop) and max(new_follower, f_stop) <= hi + 1e-12
+
+
+@numba.njit(cache=True)
+def keep_stoppable(table, leader, follower, q, v, dt, lower, upper, amax, out_q):
+    """The pair's steps in ``out_q`` moved towards braking, on a 9 x 9 grid of speeds between each
+    joint's step and its braking speed (the nearest zero its acceleration limit allows), as little as
+    keeps the pair `stoppable`; left as they are if they are, or if nothing on the grid is."""
+    if stoppable(table, leader, follower, q, v, out_q[leader], out_q[follower], dt, lower, upper, amax):
+        return
+    steps, brakes = np.empty(2), np.empty(2)
+    for k, joint in enumerate((leader, follower)):
+        steps[k] = (out_q[joint] - q[joint]) / dt
+        brakes[k] = clamp(0.0, v[joint] - amax[joint] * dt, v[joint] + amax[joint] * dt)
+    best, best_leader, best_follower = 1 << 30, out_q[leader], out_q[follower]
+    for i in range(9):
+        for j in range(9):
+            if i * i + j * j >= best:
+                continue
+            new_leader = clamp(q[leader] + (steps[0] + (brakes[0] - steps[0]) * i / 8.0) * dt,
+                               lower[leader], upper[leader])
+            new_follower = clamp(q[follower] + (steps[1] + (brakes[1] - steps[1]) * j / 8.0) * dt,
+                                 lower[follower], upper[follower])
+            if stoppable(table, leader, follower, q, v, new_leader, new_follower, dt, lower, upper, amax):
+                best, best_leader, best_follower = i * i + j * j, new_leader, new_follower
+    out_q[leader], out_q[follower] = best_leader, best_follower
+
+
+@numba.njit(cache=True)
 def limit_step(target, q, v, dt, lower, upper, vmax, amax, couplings, tables, hips, out_q, out_v):
     """One command: (q, v) -> (out_q, out_v) towards ``target``, which is first clipped to the joint and
     coupled ranges (braking towards the range, not into it) with RHipYawPitch = LHipYawPitch (``hips``);
@@ -46,8 +108,9 @@ def limit_step(target, q, v, dt, lower, upper, vmax, amax, couplings, tables, hi
         vi = clamp(math.copysign(speed, e), v[i] - amax[i] * dt, v[i] + amax[i] * dt)
         out_q[i] = clamp(q[i] + vi * dt, lower[i], upper[i])
     for c in range(couplings.shape[0]):
-        leader, follower, table = couplings[c, 0], couplings[c, 1], couplings[c, 2]
-        lo, hi = coupled_range(tables[table], out_q[leader])
+        leader, follower, table = couplings[c, 0], couplings[c, 1], tables[couplings[c, 2]]
+        keep_stoppable(table, leader, follower, q, v, dt, lower, upper, amax, out_q)
+        lo, hi = coupled_range(table, out_q[leader])
         out_q[follower] = clamp(out_q[follower], lo, hi)
     for i in range(q.shape[0]):
         out_v[i] = (out_q[i] - q[i]) / dt
