@@ -51,6 +51,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 from naomimic.pipeline import Retargeter  # noqa: E402
 from naomimic.safety import MAX_ACCELERATION, SPEED_FRACTION, SafetyLayer  # noqa: E402
+from naomimic.sim.simulation import Measurement  # noqa: E402
 from naomimic.sim.step_response import StepExperiment, StepResponse  # noqa: E402
 
 from balance import TARGET  # noqa: E402
@@ -194,8 +195,8 @@ class Model:
         R = command_weight * np.eye(len(LEGS))
         return Q, R, scipy.linalg.solve_discrete_are(self.A, self.B, Q, R)
 
-    def send(self, u: np.ndarray):
-        """One tick of the settled command plus ``u`` on the legs, sent as it is."""
+    def send(self, u: np.ndarray) -> Measurement:
+        """One tick of the settled command plus ``u`` on the legs, sent as it is; the reading after it."""
         command = self.command.copy()
         command[self.legs] += u
         command[self.hips[1]] = command[self.hips[0]]
@@ -240,7 +241,7 @@ class Estimator:
         self.anchor = self.data.site_xpos[self.soles].mean(axis=0)
         self.previous: np.ndarray | None = None
 
-    def __call__(self, measurement) -> np.ndarray:
+    def __call__(self, measurement: Measurement) -> np.ndarray:
         """x from one `Measurement`."""
         m, d, model = self.model.sim.model, self.data, self.model
         nv = m.nv
@@ -306,12 +307,14 @@ class MPC:
         """U (N, m) from the state ``x0`` and the last two commands sent (``last``, ``before`` it);
         None if the QP has no solution."""
         m = len(last)
-        shift1, shift2 = np.zeros_like(self.speed), np.zeros_like(self.speed)
-        shift1[:m] = last
-        shift2[:m], shift2[m:2 * m] = 2.0 * last - before, -last
+        # the first and second differences' terms in the commands already sent: u_0 - last, u_0 - 2 last + before,
+        # u_1 - 2 u_0 + last
+        step, turn = np.zeros_like(self.speed), np.zeros_like(self.speed)
+        step[:m] = last
+        turn[:m], turn[m:2 * m] = 2.0 * last - before, -last
         cop = self.cop_x @ x0
-        upper = np.concatenate([shift1 + self.speed, shift2 + self.acceleration, self.range[1], self.cop[1] - cop])
-        lower = np.concatenate([shift1 - self.speed, shift2 - self.acceleration, self.range[0], self.cop[0] - cop])
+        upper = np.concatenate([step + self.speed, turn + self.acceleration, self.range[1], self.cop[1] - cop])
+        lower = np.concatenate([step - self.speed, turn - self.acceleration, self.range[0], self.cop[0] - cop])
         started = time.perf_counter()
         solution = clarabel.DefaultSolver(self.hessian, self.linear @ x0, self.rows, np.concatenate([upper, -lower]),
                                           self.cone, self.settings).solve()

@@ -15,8 +15,9 @@ the range over the leader's stopping path (braking at a_max from the new (q, v):
 (2 a_max) + |v| dt / 2)) must hold the follower's whole stopping path. Where the two joints' steps
 would break that, both are moved from their steps towards braking (the speeds nearest zero their
 acceleration limits allow), on a 9 x 9 grid, as little as keeps it. Braking both from a pair that kept
-it keeps it, so only a target given while a joint was already outside its coupled range (as at
-`reset`) can leave no way out; then position limits come first and the follower is put in the range.
+it keeps it, so there is always a way out, except after a `reset` to a moving pair that had none or a
+step longer than the one before (its stopping paths are longer); then position limits come first and
+the follower is put in the range.
 v_max is the description's no-load speed times ``speed_fraction`` (the no-load speed is not reachable
 under load, nao_facts.md section 3); a_max is a project choice (NAOqi documents none): 30 rad/s^2
 reaches the fastest joint's speed in ~0.2 s.
@@ -57,8 +58,8 @@ def narrowest(table, a, b):
 
 
 @numba.njit(cache=True)
-def stoppable(table, leader, follower, q, v, new_leader, new_follower, dt, lower, upper, amax):
-    """Whether the pair, stepped from (q, v) to the new positions, can brake to a stop with the coupled
+def stoppable(table, leader, follower, q, new_leader, new_follower, dt, lower, upper, amax):
+    """Whether the pair, stepped from ``q`` to the new positions, can brake to a stop with the coupled
     range over the leader's stopping path holding the follower's (to 1e-12 rad)."""
     l_speed, f_speed = (new_leader - q[leader]) / dt, (new_follower - q[follower]) / dt
     l_stop = stop(new_leader, l_speed, amax[leader], dt, lower[leader], upper[leader])
@@ -72,7 +73,7 @@ def keep_stoppable(table, leader, follower, q, v, dt, lower, upper, amax, out_q)
     """The pair's steps in ``out_q`` moved towards braking, on a 9 x 9 grid of speeds between each
     joint's step and its braking speed (the nearest zero its acceleration limit allows), as little as
     keeps the pair `stoppable`; left as they are if they are, or if nothing on the grid is."""
-    if stoppable(table, leader, follower, q, v, out_q[leader], out_q[follower], dt, lower, upper, amax):
+    if stoppable(table, leader, follower, q, out_q[leader], out_q[follower], dt, lower, upper, amax):
         return
     steps, brakes = np.empty(2), np.empty(2)
     for k, joint in enumerate((leader, follower)):
@@ -87,7 +88,7 @@ def keep_stoppable(table, leader, follower, q, v, dt, lower, upper, amax, out_q)
                                lower[leader], upper[leader])
             new_follower = clamp(q[follower] + (steps[1] + (brakes[1] - steps[1]) * j / 8.0) * dt,
                                  lower[follower], upper[follower])
-            if stoppable(table, leader, follower, q, v, new_leader, new_follower, dt, lower, upper, amax):
+            if stoppable(table, leader, follower, q, new_leader, new_follower, dt, lower, upper, amax):
                 best, best_leader, best_follower = i * i + j * j, new_leader, new_follower
     out_q[leader], out_q[follower] = best_leader, best_follower
 
