@@ -90,6 +90,23 @@ def test_safety_never_exceeds_position_speed_or_acceleration_limits(targets, dt,
     assert_within_every_limit(np.array(commands), dt)
 
 
+@given(st.lists(st.lists(st.floats(-3, 3), min_size=26, max_size=26), min_size=1, max_size=3),
+       st.lists(st.floats(0.005, 0.07), min_size=20, max_size=60))
+@settings(max_examples=100, deadline=None)
+def test_uneven_frame_times_keep_every_limit(targets, steps):
+    """A clip's frame times, uneven (a Kinect's dropped frames): a long step followed by short ones used
+    to leave no room to brake (Kinect v2 clips reached 47.8 rad/s^2)."""
+    times = np.concatenate([[0.0], np.cumsum(steps)])
+    start = clip_to_limits(np.zeros(26), ROBOT)
+    goals = [np.array(targets[k * len(targets) // len(times)]) for k in range(len(times))]
+    commands = limit_trajectory(np.array([start] + goals[1:]), times, ROBOT)
+    dt = np.diff(times)[:, None]
+    v = np.diff(commands, axis=0) / dt
+    assert within_limits(commands, ROBOT).all()
+    assert np.all(np.abs(v) <= ROBOT.max_velocity * SPEED_FRACTION + 1e-9)
+    assert np.all(np.abs(np.diff(v, axis=0)) <= MAX_ACCELERATION * dt[1:] + 1e-9)
+
+
 @pytest.mark.parametrize("side", "LR")
 def test_a_coupled_range_never_pushes_its_follower_past_its_limits(side):
     """AnklePitch already swinging at 4 rad/s towards its end, where the AnkleRoll range is 0.12 rad wide,

@@ -5,7 +5,10 @@ Per joint and per command interval dt, from the last command (q, v) towards a ta
     v_des  = sign(e) min(v_max, v_brake(|e|), |e| / dt)        (can still brake to a stop at q*)
     v_brake(e) = (n + f) a_max dt, the fastest speed from which steps of decreasing speed
                  (v, v - a_max dt, ..., f a_max dt, 0) cover exactly e: with x = e / (a_max dt^2),
-                 n = floor(sqrt(1/4 + 2x) - 1/2) and f = (x - n(n+1)/2) / (n+1)
+                 n = floor(sqrt(1/4 + 2x) - 1/2) and f = (x - n(n+1)/2) / (n+1);
+                 where the steps to come are known and uneven (a clip's frame times), the fastest v
+                 from which braking over them stops within e, bisected (a long step followed by
+                 shorter ones cannot otherwise stop in time)
     v      = clip(v_des, v - a_max dt, v + a_max dt)             (acceleration limit)
     q     <- clip(q + v dt) to the joint range, then to the coupled range (AnkleRoll(AnklePitch),
               HeadPitch(HeadYaw)); RHipYawPitch = LHipYawPitch (one motor).
@@ -35,6 +38,7 @@ from .robot.limits import clamp, clip_to_limits, clip_vector, coupled_range, cou
 
 SPEED_FRACTION = 0.8
 MAX_ACCELERATION = 30.0  # rad/s^2, all joints
+BRAKING_STEPS = 160  # frame times ahead that braking looks at (the fastest joint stops from full speed in 0.66 s)
 
 
 @numba.njit(cache=True)
@@ -58,22 +62,23 @@ def narrowest(table, a, b):
 
 
 @numba.njit(cache=True)
-def stoppable(table, leader, follower, q, new_leader, new_follower, dt, lower, upper, amax):
-    """Whether the pair, stepped from ``q`` to the new positions, can brake to a stop with the coupled
-    range over the leader's stopping path holding the follower's (to 1e-12 rad)."""
+def stoppable(table, leader, follower, q, new_leader, new_follower, dt, next_dt, lower, upper, amax):
+    """Whether the pair, stepped from ``q`` to the new positions in ``dt``, can brake to a stop in steps of
+    at most ``next_dt`` (the longest to come: the longest stopping paths) with the coupled range over the
+    leader's stopping path holding the follower's (to 1e-12 rad)."""
     l_speed, f_speed = (new_leader - q[leader]) / dt, (new_follower - q[follower]) / dt
-    l_stop = stop(new_leader, l_speed, amax[leader], dt, lower[leader], upper[leader])
-    f_stop = stop(new_follower, f_speed, amax[follower], dt, lower[follower], upper[follower])
+    l_stop = stop(new_leader, l_speed, amax[leader], next_dt, lower[leader], upper[leader])
+    f_stop = stop(new_follower, f_speed, amax[follower], next_dt, lower[follower], upper[follower])
     lo, hi = narrowest(table, new_leader, l_stop)
     return lo - 1e-12 <= min(new_follower, f_stop) and max(new_follower, f_stop) <= hi + 1e-12
 
 
 @numba.njit(cache=True)
-def keep_stoppable(table, leader, follower, q, v, dt, lower, upper, amax, out_q):
+def keep_stoppable(table, leader, follower, q, v, dt, next_dt, lower, upper, amax, out_q):
     """The pair's steps in ``out_q`` moved towards braking, on a 9 x 9 grid of speeds between each
     joint's step and its braking speed (the nearest zero its acceleration limit allows), as little as
     keeps the pair `stoppable`; left as they are if they are, or if nothing on the grid is."""
-    if stoppable(table, leader, follower, q, out_q[leader], out_q[follower], dt, lower, upper, amax):
+    if stoppable(table, leader, follower, q, out_q[leader], out_q[follower], dt, next_dt, lower, upper, amax):
         return
     steps, brakes = np.empty(2), np.empty(2)
     for k, joint in enumerate((leader, follower)):
@@ -88,29 +93,54 @@ def keep_stoppable(table, leader, follower, q, v, dt, lower, upper, amax, out_q)
                                lower[leader], upper[leader])
             new_follower = clamp(q[follower] + (steps[1] + (brakes[1] - steps[1]) * j / 8.0) * dt,
                                  lower[follower], upper[follower])
-            if stoppable(table, leader, follower, q, new_leader, new_follower, dt, lower, upper, amax):
+            if stoppable(table, leader, follower, q, new_leader, new_follower, dt, next_dt, lower, upper, amax):
                 best, best_leader, best_follower = i * i + j * j, new_leader, new_follower
     out_q[leader], out_q[follower] = best_leader, best_follower
 
 
 @numba.njit(cache=True)
-def limit_step(target, q, v, dt, lower, upper, vmax, amax, couplings, tables, hips, out_q, out_v):
+def braking_speed(e, amax, dt, future, even):
+    """v_brake(e) for this step of ``dt`` followed by steps of the lengths ``future`` (the last one
+    repeated; module docstring): the closed form where they are ``even`` (all ``dt``), else the fastest v
+    (bisected) from which braking at amax over those steps stops within e."""
+    if even:
+        x = e / (amax * dt * dt)
+        n = math.floor(math.sqrt(0.25 + 2.0 * x) - 0.5)
+        return (n + (x - 0.5 * n * (n + 1)) / (n + 1)) * amax * dt
+    slow, fast = 0.0, e / dt
+    for _ in range(60):
+        middle = 0.5 * (slow + fast)
+        covered, speed, k = middle * dt, middle, 0
+        while speed > 0.0 and covered <= e:
+            h = future[min(k, future.shape[0] - 1)]
+            speed = max(speed - amax * h, 0.0)
+            covered += speed * h
+            k += 1
+        if covered <= e:
+            slow = middle
+        else:
+            fast = middle
+    return slow
+
+
+@numba.njit(cache=True)
+def limit_step(target, q, v, dt, future, lower, upper, vmax, amax, couplings, tables, hips, out_q, out_v):
     """One command: (q, v) -> (out_q, out_v) towards ``target``, which is first clipped to the joint and
     coupled ranges (braking towards the range, not into it) with RHipYawPitch = LHipYawPitch (``hips``);
     couplings rows [leader, follower, table]."""
     goal = clip_vector(target, lower, upper, couplings, tables)
     goal[hips[1]] = goal[hips[0]]
+    even = True
+    for h in future:
+        even = even and abs(h - dt) <= 1e-9 * dt
     for i in range(q.shape[0]):
         e = goal[i] - q[i]
-        x = abs(e) / (amax[i] * dt * dt)
-        n = math.floor(math.sqrt(0.25 + 2.0 * x) - 0.5)
-        brake = (n + (x - 0.5 * n * (n + 1)) / (n + 1)) * amax[i] * dt
-        speed = min(vmax[i], brake, abs(e) / dt)
+        speed = min(vmax[i], braking_speed(abs(e), amax[i], dt, future, even), abs(e) / dt)
         vi = clamp(math.copysign(speed, e), v[i] - amax[i] * dt, v[i] + amax[i] * dt)
         out_q[i] = clamp(q[i] + vi * dt, lower[i], upper[i])
     for c in range(couplings.shape[0]):
         leader, follower, table = couplings[c, 0], couplings[c, 1], tables[couplings[c, 2]]
-        keep_stoppable(table, leader, follower, q, v, dt, lower, upper, amax, out_q)
+        keep_stoppable(table, leader, follower, q, v, dt, future.max(), lower, upper, amax, out_q)
         lo, hi = coupled_range(table, out_q[leader])
         out_q[follower] = clamp(out_q[follower], lo, hi)
     for i in range(q.shape[0]):
@@ -130,6 +160,7 @@ class SafetyLayer:
         self._hips = np.array([robot.index("LHipYawPitch"), robot.index("RHipYawPitch")])
         self.q: np.ndarray | None = None
         self.v = np.zeros(len(robot.joint_names))
+        self._step = np.empty(1)  # the default ``future``: one more step of this one's length
 
     def reset(self, q: np.ndarray, v: np.ndarray | None = None) -> None:
         """Start from the robot's actual state (a measured posture, at rest unless ``v`` is given)."""
@@ -137,13 +168,19 @@ class SafetyLayer:
         self.q[self._hips[1]] = self.q[self._hips[0]]
         self.v = np.zeros_like(self.q) if v is None else np.array(v, float)
 
-    def __call__(self, target: np.ndarray, dt: float) -> np.ndarray:
+    def __call__(self, target: np.ndarray, dt: float, future: np.ndarray | None = None) -> np.ndarray:
+        """The command ``dt`` s after the last, braking as if the steps after it had the lengths ``future``
+        (s, > 0, the last repeated; default: ``dt`` each; a clip with uneven frame times knows them)."""
         if self.q is None:
             self.reset(target)
             return self.q.copy()
         q, v = np.empty_like(self.q), np.empty_like(self.q)
-        limit_step(np.asarray(target, float), self.q, self.v, max(dt, 1e-6), self.lower, self.upper, self.vmax,
-                   self.amax, self.couplings, self.tables, self._hips, q, v)
+        dt = max(dt, 1e-6)
+        if future is None or not len(future):
+            self._step[0] = dt
+            future = self._step
+        limit_step(np.asarray(target, float), self.q, self.v, dt, future, self.lower, self.upper,
+                   self.vmax, self.amax, self.couplings, self.tables, self._hips, q, v)
         self.q, self.v = q, v
         return q.copy()
 
@@ -152,6 +189,7 @@ def limit_trajectory(targets: np.ndarray, times: np.ndarray, robot: Robot, **kwa
     """Batch form: target joint vectors (N, 26) at ``times`` (N,) -> safe commands (N, 26)."""
     layer = SafetyLayer(robot, **kwargs)
     out = np.empty_like(targets)
+    steps = np.maximum(np.diff(times), 1e-6)
     for k in range(len(targets)):
-        out[k] = layer(targets[k], times[k] - times[k - 1] if k else 0.0)
+        out[k] = layer(targets[k], steps[k - 1] if k else 0.0, steps[k:k + BRAKING_STEPS])
     return out
