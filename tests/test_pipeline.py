@@ -68,13 +68,15 @@ def test_the_robot_follows_the_built_in_motion(motion):
     assert at("LKneePitch", 17.0) > 1.0 and at("RKneePitch", 17.0) > 1.0  # squat
 
 
-def assert_within_every_limit(commands: np.ndarray, dt: float) -> None:
-    """Commands (N, 26) one step of ``dt`` apart: the joint and coupled ranges, the speed and the
-    acceleration limits of every joint, followers included, and the hips' one motor."""
+def assert_within_every_limit(commands: np.ndarray, times: np.ndarray) -> None:
+    """Commands (N, 26) at ``times`` (N,): the joint and coupled ranges, the speed and the acceleration
+    limits of every joint, followers included (a speed's change within a_max times its own step), and the
+    hips' one motor."""
+    dt = np.diff(times)[:, None]
     v = np.diff(commands, axis=0) / dt
     assert within_limits(commands, ROBOT).all()
     assert np.all(np.abs(v) <= ROBOT.max_velocity * SPEED_FRACTION + 1e-9)
-    assert np.all(np.abs(np.diff(v, axis=0)) <= MAX_ACCELERATION * dt + 1e-9)
+    assert np.all(np.abs(np.diff(v, axis=0)) <= MAX_ACCELERATION * dt[1:] + 1e-9)
     np.testing.assert_array_equal(commands[:, ROBOT.index("RHipYawPitch")], commands[:, ROBOT.index("LHipYawPitch")])
 
 
@@ -87,7 +89,7 @@ def test_safety_never_exceeds_position_speed_or_acceleration_limits(targets, dt,
     layer.reset(clip_to_limits(np.zeros(26), ROBOT))
     rest = [layer.q.copy()] * 2
     commands = rest + [layer(np.array(target), dt) for target in targets for _ in range(hold)]
-    assert_within_every_limit(np.array(commands), dt)
+    assert_within_every_limit(np.array(commands), dt * np.arange(len(commands)))
 
 
 @given(st.lists(st.lists(st.floats(-3, 3), min_size=26, max_size=26), min_size=1, max_size=3),
@@ -99,12 +101,7 @@ def test_uneven_frame_times_keep_every_limit(targets, steps):
     times = np.concatenate([[0.0], np.cumsum(steps)])
     start = clip_to_limits(np.zeros(26), ROBOT)
     goals = [np.array(targets[k * len(targets) // len(times)]) for k in range(len(times))]
-    commands = limit_trajectory(np.array([start] + goals[1:]), times, ROBOT)
-    dt = np.diff(times)[:, None]
-    v = np.diff(commands, axis=0) / dt
-    assert within_limits(commands, ROBOT).all()
-    assert np.all(np.abs(v) <= ROBOT.max_velocity * SPEED_FRACTION + 1e-9)
-    assert np.all(np.abs(np.diff(v, axis=0)) <= MAX_ACCELERATION * dt[1:] + 1e-9)
+    assert_within_every_limit(limit_trajectory(np.array([start] + goals[1:]), times, ROBOT), times)
 
 
 @pytest.mark.parametrize("side", "LR")
@@ -123,7 +120,7 @@ def test_a_coupled_range_never_pushes_its_follower_past_its_limits(side):
     target[pitch] = ROBOT.lower[pitch]
     dt = 1 / 120
     commands = np.array([layer(target, dt) for _ in range(240)])
-    assert_within_every_limit(np.vstack([start - speed * dt, start, commands]), dt)
+    assert_within_every_limit(np.vstack([start - speed * dt, start, commands]), dt * np.arange(242))
     np.testing.assert_allclose(commands[-1], clip_to_limits(target, ROBOT), atol=1e-9)  # and it gets there
 
 

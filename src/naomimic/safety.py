@@ -15,12 +15,12 @@ Per joint and per command interval dt, from the last command (q, v) towards a ta
 A coupled range moves with its leader (AnklePitch, HeadYaw). So that it never has to push its follower
 (AnkleRoll, HeadPitch) faster than the follower may move, each step keeps the pair able to stop within it:
 the range over the leader's stopping path (braking at a_max from the new (q, v): q + sign(v) (v^2 /
-(2 a_max) + |v| dt / 2)) must hold the follower's whole stopping path. Where the two joints' steps
-would break that, both are moved from their steps towards braking (the speeds nearest zero their
-acceleration limits allow), on a 9 x 9 grid, as little as keeps it. Braking both from a pair that kept
-it keeps it, so there is always a way out, except after a `reset` to a moving pair that had none or a
-step longer than the one before (its stopping paths are longer); then position limits come first and
-the follower is put in the range.
+(2 a_max) + |v| h / 2), h the longest step to come) must hold the follower's whole stopping path. Where
+the two joints' steps would break that, both are moved from their steps towards braking (the speeds
+nearest zero their acceleration limits allow), on a 9 x 9 grid, as little as keeps it. Braking both
+from a pair that kept it keeps it, so there is always a way out, except after a `reset` to a moving pair
+that had none or when a step longer than those foreseen comes (its stopping paths are longer); then
+position limits come first and the follower is put in the range.
 v_max is the description's no-load speed times ``speed_fraction`` (the no-load speed is not reachable
 under load, nao_facts.md section 3); a_max is a project choice (NAOqi documents none): 30 rad/s^2
 reaches the fastest joint's speed in ~0.2 s.
