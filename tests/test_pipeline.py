@@ -11,6 +11,7 @@ from naomimic.pipeline import Retargeter, resample, retarget
 from naomimic.robot.description import load_robot
 from naomimic.robot.limits import clip_to_limits, within_limits
 from naomimic.safety import MAX_ACCELERATION, SPEED_FRACTION, SafetyLayer, limit_trajectory
+from naomimic.sources import read_motion
 from naomimic.sources.builtin import builtin_motion
 
 ROBOT = load_robot()
@@ -122,6 +123,16 @@ def test_a_coupled_range_never_pushes_its_follower_past_its_limits(side):
     commands = np.array([layer(target, dt) for _ in range(240)])
     assert_within_every_limit(np.vstack([start - speed * dt, start, commands]), dt * np.arange(242))
     np.testing.assert_allclose(commands[-1], clip_to_limits(target, ROBOT), atol=1e-9)  # and it gets there
+
+
+@pytest.mark.parametrize("clip", ["cmu/131_01.bvh", "bandai_namco/dataset-1_kick_normal_001.bvh",
+                                  "kinect_v2/Ges03_drawlines.csv"])
+def test_real_clips_are_retargeted_within_every_limit(shared_mocap, clip):
+    """Real captures where the limits were broken: a squat and a kick whose ankle pitch swept the roll's
+    coupled range past the roll (RAnkleRoll at 1.85 x its speed limit and 529 rad/s^2), and a Kinect clip
+    with dropped frames (LHipYawPitch at 47.8 rad/s^2)."""
+    trajectory = retarget(read_motion(shared_mocap / clip))
+    assert_within_every_limit(trajectory.q, trajectory.times)
 
 
 def test_safety_reaches_a_reachable_target_and_stops():
