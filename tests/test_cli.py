@@ -1,6 +1,7 @@
 """The `naomimic` command as a user runs it: outputs, summaries, folders, and bad input."""
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -14,9 +15,9 @@ from naomimic.robot.description import load_robot
 ROBOT = load_robot()
 
 
-def naomimic(*args, cwd=None):
+def naomimic(*args, cwd=None, env=None):
     return subprocess.run([sys.executable, "-m", "naomimic.cli", *map(str, args)], capture_output=True, text=True,
-                          cwd=cwd, timeout=600)
+                          cwd=cwd, env=env, timeout=600)
 
 
 def test_builtin_to_csv(tmp_path):
@@ -104,6 +105,14 @@ def test_an_output_that_cannot_be_written_fails_at_once(tmp_path, command):
     assert run.returncode == 2 and len(lines) == 1 and "Traceback" not in run.stderr
     assert args[-1] in lines[0] and ("is a file" in lines[0] or "is a folder" in lines[0])
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file", "a_folder"] and not any(folder.iterdir())
+
+
+def test_an_unknown_offscreen_renderer_exits_2_with_one_line_naming_it(tmp_path):
+    """MuJoCo refuses a MUJOCO_GL it does not know as it is imported: one line, before anything is written."""
+    run = naomimic("simulate", "--builtin", "--json", tmp_path / "s.json", env={**os.environ, "MUJOCO_GL": "nonsense"})
+    lines = run.stderr.strip().splitlines()
+    assert run.returncode == 2 and len(lines) == 1 and "Traceback" not in run.stderr
+    assert "MUJOCO_GL" in lines[0] and "nonsense" in lines[0] and not any(tmp_path.iterdir())
 
 
 @pytest.mark.parametrize("args", [

@@ -217,8 +217,8 @@ def parser() -> argparse.ArgumentParser:
 
 
 def dispatch(args: argparse.Namespace) -> int:
-    """Run a parsed command: its exit status; bad input prints one line and gives 2, a diverged
-    simulation 1, Ctrl-C 130."""
+    """Run a parsed command: its exit status; bad input (an unknown MUJOCO_GL too) prints one line and
+    gives 2, a diverged simulation 1, Ctrl-C 130."""
     try:
         for dest, folder in getattr(args, "outputs", ()):
             if getattr(args, dest) is not None:
@@ -230,6 +230,12 @@ def dispatch(args: argparse.Namespace) -> int:
     except Diverged as e:  # raised before any output is written
         print(f"naomimic {args.command}: {e}", file=sys.stderr)
         return EXIT_DIVERGED
+    except RuntimeError as e:  # (after Diverged, one too) MuJoCo, imported as a command starts, refuses
+        # an unknown offscreen renderer
+        if "MUJOCO_GL" not in str(e):
+            raise
+        print(f"naomimic: {e} (egl, osmesa or glfw)", file=sys.stderr)
+        return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("naomimic: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
