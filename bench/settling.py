@@ -8,7 +8,7 @@ horizontal offset from the settled CoM, over the CoM's height above the lowest s
 axis), so that every row is measured alike. Per phase:
 - the ankle strategy, gains as stored, through the safety layer as shipped (30 rad/s^2) and with its
   acceleration limit raised to 100 and 1000 rad/s^2;
-- the baselines, two full-state controllers on one linear model and one cost, fed the exact simulated
+- the baselines, two full-state controllers on one linear model and one cost, fed the true simulated
   state (which no robot has; the MPC also the state estimated from the readings). The model: MuJoCo's
   linearisation of the settled robot over one tick (`mujoco.mjd_transitionFD` per physics step, the
   command held over the tick's steps: A^s, sum A^i B),
@@ -21,17 +21,21 @@ axis), so that every row is measured alike. Per phase:
   - LQR: the cost's infinite-horizon optimum, its commands sent as they are (MuJoCo clips them to the
     joints' ranges, the servos' ctrlrange, and nothing else) or through the safety layer;
   - MPC: the same cost over a HORIZON of ticks, the LQR's cost-to-go after it, re-planned every tick
-    (a QP, Clarabel) within the limits the safety layer keeps (0.8 x no-load speed, 30 rad/s^2, the
-    joint ranges) and with the centre of pressure inside the support polygon's bounding rectangle in the
-    sole's frame, MARGIN of its half-size from the edges. The centre of pressure is linear in the state:
+    (a QP, DAQP in one workspace) within the limits the safety layer keeps (0.8 x no-load speed, 30 rad/s^2,
+    the joint ranges) and with the centre of pressure inside the support polygon's bounding rectangle in
+    the sole's frame, MARGIN of its half-size from the edges. The centre of pressure is linear in the state:
     p = c + (-dL_y/dt, dL_x/dt) / (m g) in the floor's axes, with c the CoM and L the angular momentum
     about the support's centre on the floor; a model without it plans torques that lift a sole's toes
-    in 70 ms (the floor cannot pull). Its commands go to the servos as planned. It plans from the exact
-    state, or from the state estimated from the robot's readings (`Estimator`: encoders, IMU orientation
-    and gyro, read exact, as the ankle strategy's rows read them).
+    in 70 ms (the floor cannot pull). Its commands go to the servos as planned. It plans from the true
+    state, or from the state estimated from the robot's readings: by the `Estimator` (encoders, IMU
+    orientation and gyro; velocities by one tick's difference) or by a `Kalman` filter on the model.
+The ankle strategy and the MPC also run on a NAO's readings (`sim.sensors.NOISY`, `--sensors noisy`:
+noise on the IMU, the encoders' steps, a tick late), the others on exact ones.
 Reported: settling in the 2 % band, overshoot, whether it fell, the fastest commanded joint speed as a
 multiple of NAO's no-load speed (the safety layer allows 0.8) and the largest commanded joint
-acceleration (the safety layer allows 30 rad/s^2); for the MPC, its median solve time per tick.
+acceleration (the safety layer allows 30 rad/s^2); then the time to solve the QPs of the MPC's run on the
+true state, the same QPs replayed in order by its DAQP workspace, by DAQP from scratch and by Clarabel (an
+interior-point solver) from scratch, and each one's largest difference from the workspace's plans.
 """
 
 from __future__ import annotations
@@ -39,9 +43,11 @@ from __future__ import annotations
 import math
 import os
 import time
+from collections import deque
 from collections.abc import Callable
 
 import clarabel
+import daqp
 import mujoco
 import numpy as np
 import scipy.linalg
@@ -51,6 +57,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 from naomimic.pipeline import Retargeter  # noqa: E402
 from naomimic.safety import MAX_ACCELERATION, SPEED_FRACTION, SafetyLayer  # noqa: E402
+from naomimic.sim.sensors import IDEAL, NOISY, SensorModel, Sensors  # noqa: E402
 from naomimic.sim.simulation import Measurement  # noqa: E402
 from naomimic.sim.step_response import StepExperiment, StepResponse  # noqa: E402
 
@@ -63,6 +70,8 @@ COMMAND_WEIGHTS = (1.0, 30.0)  # R, /rad^2
 POSITION_WEIGHT = 7e4  # /m^2, on the GCoM's offset
 HORIZON = 30  # ticks
 MARGIN = 0.1  # of the support rectangle's half-size
+TIME_LIMIT = 0.005  # s per solve, for the MPC that must fit a 10 ms tick
+PROCESS_NOISE = (1e-4, 1e-3)  # the Kalman filter's model error per tick: positions (rad, m), velocities (/s)
 GRAVITY = 9.81  # m/s^2
 # the controllers' inputs: RHipYawPitch follows LHipYawPitch (one motor)
 LEGS = ("LHipYawPitch", "LHipRoll", "LHipPitch", "LKneePitch", "LAnklePitch", "LAnkleRoll",
@@ -261,12 +270,16 @@ class Estimator:
 
 class MPC:
     """The cost over ``HORIZON`` ticks plus the cost-to-go P, within the limits, as a condensed QP in the
-    commands U = (u_0 .. u_N-1): the predictions X = Phi x0 + G U. Constraints: speed |u_k - u_k-1| <=
-    v_max dt, acceleration |u_k - 2 u_k-1 + u_k-2| <= a_max dt^2, the joint ranges, and the centre of
-    pressure p_k = p0 + C x_k + D (x_k+1 - x_k) within the support rectangle."""
+    commands U = (u_0 .. u_N-1): the predictions X = Phi x0 + G U. Constraints: the joint ranges (simple
+    bounds), speed |u_k - u_k-1| <= v_max dt, acceleration |u_k - 2 u_k-1 + u_k-2| <= a_max dt^2, and the
+    centre of pressure p_k = p0 + C x_k + D (x_k+1 - x_k) within the support rectangle. Solved by DAQP (a dual
+    active-set solver for dense QPs) in one workspace: the Hessian is factorised once, and each tick
+    updates the linear term and the bounds and starts from the last tick's active set. Every QP solved is
+    kept (``problems``) for `solver_table`. A ``time_limit`` (s) stops a solve that runs over it: that tick
+    the last plan goes on."""
 
-    def __init__(self, model: Model, command_weight: float = 1.0):
-        self.model = model
+    def __init__(self, model: Model, command_weight: float = 1.0, time_limit: float | None = None):
+        self.model, self.time_limit = model, time_limit
         A, B, N = model.A, model.B, HORIZON
         n, m = B.shape
         Q, R, P = model.cost(command_weight)
@@ -279,7 +292,8 @@ class MPC:
             for j in range(k + 1):
                 G[k * n:(k + 1) * n, j * m:(j + 1) * m] = powers[k - j] @ B
         weights = scipy.linalg.block_diag(*([Q] * (N - 1) + [P]))
-        self.hessian = sparse.csc_matrix(np.triu(G.T @ weights @ G + np.kron(np.eye(N), R)))
+        hessian = G.T @ weights @ G + np.kron(np.eye(N), R)
+        self.hessian = (hessian + hessian.T) / 2
         self.linear = G.T @ weights @ Phi  # q = linear @ x0
         # x_k for k = 0 .. N-1 (x_0 = x0): the rows before the last of Phi, G
         before_Phi = np.vstack([np.eye(n), Phi[:-n]])
@@ -288,9 +302,7 @@ class MPC:
         self.cop_x = np.kron(np.eye(N), C) @ before_Phi + np.kron(np.eye(N), D) @ Phi
         cop_u = np.kron(np.eye(N), C) @ before_G + np.kron(np.eye(N), D) @ G
         first = np.eye(N) - np.eye(N, k=-1)
-        rows = sparse.vstack([sparse.kron(first, sparse.eye(m)), sparse.kron(first @ first, sparse.eye(m)),
-                              sparse.eye(N * m), sparse.csc_matrix(cop_u)])
-        self.rows = sparse.vstack([rows, -rows]).tocsc()
+        self.rows = np.vstack([np.kron(first, np.eye(m)), np.kron(first @ first, np.eye(m)), cop_u])
         robot, legs = model.sim.robot, model.legs
         dt = model.dt
         self.speed = np.tile(robot.max_velocity[legs] * SPEED_FRACTION * dt, N)
@@ -298,14 +310,13 @@ class MPC:
         self.range = (np.tile(robot.lower[legs] - model.command[legs], N),
                       np.tile(robot.upper[legs] - model.command[legs], N))
         self.cop = (np.tile(model.lower - model.cop0, N), np.tile(model.upper - model.cop0, N))
-        self.settings = clarabel.DefaultSettings()
-        self.settings.verbose = False
-        self.cone = [clarabel.NonnegativeConeT(self.rows.shape[0])]
+        self.workspace: daqp.Model | None = None
         self.solves: list[float] = []
+        self.problems: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
 
-    def plan(self, x0: np.ndarray, last: np.ndarray, before: np.ndarray) -> np.ndarray | None:
-        """U (N, m) from the state ``x0`` and the last two commands sent (``last``, ``before`` it);
-        None if the QP has no solution."""
+    def qp(self, x0: np.ndarray, last: np.ndarray, before: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(linear term, upper, lower bounds: the ranges', then the rows'), from the state ``x0`` and the last
+        two commands sent (``last``, ``before`` it)."""
         m = len(last)
         # the first and second differences' terms in the commands already sent: u_0 - last, u_0 - 2 last + before,
         # u_1 - 2 u_0 + last
@@ -313,63 +324,186 @@ class MPC:
         step[:m] = last
         turn[:m], turn[m:2 * m] = 2.0 * last - before, -last
         cop = self.cop_x @ x0
-        upper = np.concatenate([step + self.speed, turn + self.acceleration, self.range[1], self.cop[1] - cop])
-        lower = np.concatenate([step - self.speed, turn - self.acceleration, self.range[0], self.cop[0] - cop])
-        started = time.perf_counter()
-        solution = clarabel.DefaultSolver(self.hessian, self.linear @ x0, self.rows, np.concatenate([upper, -lower]),
-                                          self.cone, self.settings).solve()
-        self.solves.append(time.perf_counter() - started)
-        if solution.status not in (clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved):
-            return None
-        return np.array(solution.x).reshape(-1, m)
+        upper = np.concatenate([self.range[1], step + self.speed, turn + self.acceleration, self.cop[1] - cop])
+        lower = np.concatenate([self.range[0], step - self.speed, turn - self.acceleration, self.cop[0] - cop])
+        return self.linear @ x0, upper, lower
 
-    def ticks(self, experiment: StepExperiment, estimated: bool) -> Callable[[], None]:
-        """Ticks from the tilted start, re-planned each tick from the exact state or, if ``estimated``, from
-        the `Estimator`'s; where a QP fails, the last plan goes on."""
+    def plan(self, x0: np.ndarray, last: np.ndarray, before: np.ndarray) -> np.ndarray | None:
+        """U (N, m) from the state ``x0`` and the last two commands sent; None if the QP has no solution."""
+        linear, upper, lower = self.qp(x0, last, before)
+        self.problems.append((linear, upper, lower))
+        if self.workspace is None:  # the Hessian's factorisation, once: not a tick's work
+            self.workspace = daqp.Model()
+            self.workspace.setup(self.hessian, linear, self.rows, upper, lower)
+            if self.time_limit is not None:
+                self.workspace.settings = {"time_limit": self.time_limit}
+        started = time.perf_counter()
+        self.workspace.update(f=linear, bupper=upper, blower=lower)
+        x, _, status, _ = self.workspace.solve()
+        self.solves.append(time.perf_counter() - started)
+        return np.asarray(x).reshape(-1, len(last)) if status >= 1 else None
+
+    def ticks(self, experiment: StepExperiment, state: str) -> Callable[[], None]:
+        """Ticks from the tilted start, re-planned each tick from the ``state`` "true" (the simulator's),
+        "differences" (the `Estimator`'s) or "filtered" (the `Kalman` filter's, for the simulation's sensor
+        model); where a QP has no solution, the last plan goes on."""
         model = self.model
         experiment.tilted(tilt_deg=TILT)
-        estimate = Estimator(model, experiment.phase.startswith("single")) if estimated else None
+        single = experiment.phase.startswith("single")
         measurement = experiment.m
         last = model.sim.command[model.legs] - model.command[model.legs]  # held: before = last
+        estimate = {"true": lambda _: model.state(), "differences": Estimator(model, single),
+                    "filtered": Kalman(model, single, model.sim.sensors.model, last)}[state]
         sent = [last, last]
         plan: list[np.ndarray] = []
 
         def tick() -> None:
             nonlocal plan, measurement
-            fresh = self.plan(estimate(measurement) if estimate else model.state(), sent[-1], sent[-2])
+            fresh = self.plan(estimate(measurement), sent[-1], sent[-2])
             plan = list(fresh) if fresh is not None else plan[1:] or [sent[-1]]
             u = plan[0]
             measurement = model.send(u)
+            if state == "filtered":
+                estimate.sent(u)
             sent.append(u)
             del sent[0]
 
         return tick
 
 
+class Kalman:
+    """The model's state from readings that are noisy and ``latency`` ticks late: a steady-state Kalman
+    filter on the linear model. It measures what the `Estimator` makes of a reading (the torso's height and
+    orientation, the joints) and the gyro's rate: y = C x + v, with v's standard deviations the sensor
+    model's (orientation; the height through a 0.3 m lever on it; the encoders' step / sqrt 12; gyro), and
+    the model's own error taken as white noise of `PROCESS_NOISE` per tick on the positions and on the
+    velocities. Each reading corrects the estimate of the state it measured, which is then predicted
+    through the commands sent since it (x' = A x + B u)."""
+
+    def __init__(self, model: Model, single: bool, sensors: SensorModel, held: np.ndarray):
+        self.model, self.estimator = model, Estimator(model, single)
+        A, n = model.A, model.A.shape[0]
+        self.positions = positions = model.sim.model.nv - 2  # the torso's height and rotation, the joints
+        C = np.zeros((positions + 3, n))
+        C[:positions, :positions] = np.eye(positions)
+        C[positions:, positions + 3:positions + 6] = np.eye(3)  # the gyro: the torso's rate
+        floor = 1e-6  # of each deviation: exact readings would make the gain singular
+        deviation = np.r_[0.3 * sensors.orientation_noise, np.full(3, sensors.orientation_noise),
+                          np.full(positions - 4, sensors.encoder_resolution / math.sqrt(12.0)),
+                          np.full(3, sensors.gyro_noise)]
+        noise = np.diag(np.maximum(deviation, floor) ** 2)
+        process = np.diag(np.r_[np.full(positions, PROCESS_NOISE[0]), np.full(n - positions, PROCESS_NOISE[1])] ** 2)
+        P = scipy.linalg.solve_discrete_are(A.T, C.T, process, noise)
+        self.C, self.gain = C, P @ C.T @ np.linalg.inv(C @ P @ C.T + noise)
+        self.since = deque([held] * sensors.latency)  # the commands sent after the state the next reading measures
+        self.prior: np.ndarray | None = None
+        self.posterior = np.zeros(n)
+
+    def __call__(self, measurement: Measurement) -> np.ndarray:
+        """x now, from one `Measurement` (the state ``latency`` ticks ago)."""
+        z = self.estimator(measurement)
+        y = np.r_[z[:self.positions], z[self.positions + 3:self.positions + 6]]
+        if self.prior is None:  # the first reading: the robot is held still
+            self.prior = np.r_[z[:self.positions], np.zeros(len(z) - self.positions)]
+        self.posterior = self.prior + self.gain @ (y - self.C @ self.prior)
+        x = self.posterior
+        for u in self.since:
+            x = self.model.A @ x + self.model.B @ u
+        return x
+
+    def sent(self, u: np.ndarray) -> None:
+        """The command sent this tick: the prior of the next reading's state moves on by the oldest one."""
+        self.since.append(u)
+        self.prior = self.model.A @ self.posterior + self.model.B @ self.since.popleft()
+
+
+READINGS = {"exact readings": IDEAL, "a NAO's readings": NOISY}
+
+
+def solver_table(phase: str, mpc: MPC, problems: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> list[str]:
+    """Rows of the solve times of the same QPs (``problems``, in the order a run solved them) by three
+    solvers, and each one's largest difference from the workspace's plans."""
+    n = mpc.hessian.shape[0]
+    upper_triangle = sparse.csc_matrix(np.triu(mpc.hessian))
+    stacked = sparse.csc_matrix(np.vstack([np.eye(n), mpc.rows, -np.eye(n), -mpc.rows]))
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    cone = [clarabel.NonnegativeConeT(stacked.shape[0])]
+    workspace = daqp.Model()
+
+    def clarabel_solve(linear: np.ndarray, upper: np.ndarray, lower: np.ndarray) -> np.ndarray:
+        solver = clarabel.DefaultSolver(upper_triangle, linear, stacked, np.concatenate([upper, -lower]), cone,
+                                        settings)
+        return np.array(solver.solve().x)
+
+    def daqp_solve(linear: np.ndarray, upper: np.ndarray, lower: np.ndarray) -> np.ndarray:
+        return np.asarray(daqp.solve(mpc.hessian, linear, mpc.rows, upper, lower)[0])
+
+    def workspace_solve(linear: np.ndarray, upper: np.ndarray, lower: np.ndarray) -> np.ndarray:
+        workspace.update(f=linear, bupper=upper, blower=lower)
+        return np.asarray(workspace.solve()[0])
+
+    linear, upper, lower = problems[0]
+    workspace.setup(mpc.hessian, linear, mpc.rows, upper, lower)
+    solvers = {"DAQP, one workspace (the Hessian factorised once, each QP from the last one's active set)":
+               workspace_solve, "DAQP, each QP from scratch": daqp_solve,
+               "Clarabel (interior point), each QP from scratch": clarabel_solve}
+    plans, rows = {}, []
+    for name, solve in solvers.items():
+        times = []
+        for problem in problems:
+            started = time.perf_counter()
+            plans.setdefault(name, []).append(solve(*problem))
+            times.append(time.perf_counter() - started)
+        times = 1e3 * np.array(times)
+        apart = max(float(np.max(np.abs(a - b))) for a, b in zip(plans[name], next(iter(plans.values()))))
+        rows.append(f"| {phase} | {name} | {len(problems)} | {np.median(times):.2f} | {np.percentile(times, 90):.2f} "
+                    f"| {times.max():.1f} | {apart:.1e} |")
+    return rows
+
+
 def table() -> list[str]:
-    rows = ["| phase | controller | commands | settling (s) | overshoot | fell | peak command speed (x no-load) "
-            "| peak command acceleration (rad/s^2) | target (s) |", "|---|---|---|---|---|---|---|---|---|"]
-    solves = []
+    rows = ["| phase | controller | state from | commands | settling (s) | overshoot | fell "
+            "| peak command speed (x no-load) | peak command acceleration (rad/s^2) | MPC solve: median / max (ms) "
+            "| target (s) |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    solves = ["| phase | solver | QPs | median (ms) | 90th percentile (ms) | max (ms) "
+              "| largest difference from the workspace's plans (rad) |", "|---|---|---|---|---|---|---|"]
+    planned = "planned within the limits, sent as planned"
+    mpc_name = f"MPC, R = 1, {HORIZON} ticks"
     for phase, target in TARGET.items():
         experiment = StepExperiment(phase)
         judge, model = Judge(experiment), Model(experiment)
         gains = {r: lqr(model, r) for r in COMMAND_WEIGHTS}
-        mpc = MPC(model)
-        runs = [("ankle strategy (PID)", f"safety layer, {a:g} rad/s^2", lambda a=a: ankle_strategy(experiment, a))
-                for a in ACCELERATIONS]
-        runs += [(f"LQR, exact state, R = {r:g}", "safety layer" if limited else "unlimited",
-                  lambda r=r, limited=limited: lqr_ticks(experiment, model, gains[r], limited))
+        mpc, limited = MPC(model), MPC(model, time_limit=TIME_LIMIT)
+        runs = [("ankle strategy (PID)", readings, f"safety layer, {a:g} rad/s^2",
+                 lambda a=a: ankle_strategy(experiment, a), sensors) for readings, sensors in READINGS.items()
+                for a in (ACCELERATIONS if sensors is IDEAL else ACCELERATIONS[:1])]
+        runs += [(f"LQR, R = {r:g}", "the true state", "safety layer" if limited else "unlimited",
+                  lambda r=r, limited=limited: lqr_ticks(experiment, model, gains[r], limited), IDEAL)
                  for r in COMMAND_WEIGHTS for limited in (False, True)]
-        runs += [(f"MPC, {state} state, R = 1, {HORIZON} ticks", "planned within the limits, sent as planned",
-                  lambda estimated=estimated: mpc.ticks(experiment, estimated))
-                 for state, estimated in (("exact", False), ("estimated", True))]
-        for controller, commands, start in runs:
+        runs += [(mpc_name, "the true state", planned, lambda: mpc.ticks(experiment, "true"), IDEAL)]
+        runs += [(mpc_name, f"{readings}, {way}", planned, lambda state=state: mpc.ticks(experiment, state), sensors)
+                 for readings, sensors in READINGS.items()
+                 for way, state in (("one-tick differences", "differences"), ("Kalman filter", "filtered"))
+                 if sensors is NOISY or state == "differences"]
+        runs += [(f"{mpc_name}, {1e3 * TIME_LIMIT:g} ms per solve", "a NAO's readings, Kalman filter",
+                  "planned within the limits (the last plan where a solve runs out), sent as planned",
+                  lambda: limited.ticks(experiment, "filtered"), NOISY)]
+        for controller, state, commands, start, sensors in runs:
+            experiment.sim.sensors = Sensors(sensors)
+            solved, timed = len(mpc.problems), (len(mpc.solves), len(limited.solves))
             r, speed, acceleration = judge.respond(start())
-            rows.append(f"| {phase} | {controller} | {commands} | {r.settling_time:.2f} | {100 * r.overshoot:.0f} % "
-                        f"| {'yes' if r.fell else 'no'} | {speed:.1f} | {acceleration:.0f} | <= {target} |")
-        solves += mpc.solves
-    rows.append(f"\nMPC: median solve {1e3 * np.median(solves):.0f} ms per {1e3 * model.dt:.0f} ms tick.")
-    return rows
+            times = 1e3 * np.array(mpc.solves[timed[0]:] + limited.solves[timed[1]:])
+            solve = f"{np.median(times):.2f} / {times.max():.1f}" if len(times) else "-"
+            rows.append(f"| {phase} | {controller} | {state} | {commands} | {r.settling_time:.2f} "
+                        f"| {100 * r.overshoot:.0f} % | {'yes' if r.fell else 'no'} | {speed:.1f} | {acceleration:.0f} "
+                        f"| {solve} | <= {target} |")
+            if state == "the true state" and controller == mpc_name:
+                problems = mpc.problems[solved:]
+        experiment.sim.sensors = Sensors(IDEAL)
+        solves += solver_table(phase, mpc, problems)
+    caption = f"The MPC's QPs ({model.dt * 1e3:.0f} ms ticks), those of its run on the true state:"
+    return rows + ["", caption, ""] + solves
 
 
 if __name__ == "__main__":
