@@ -267,6 +267,31 @@ def test_a_released_foot_never_comes_down_on_an_edge():
     assert clearance(balancer.solve(ik, targets, floor, None)) >= SWING_CLEARANCE - 1e-3
 
 
+def test_a_landing_foot_counts_as_down_only_on_the_floor(standing):
+    """LAND ends (DOUBLE) once the landing foot's FSRs carry load and the encoders put its sole on the
+    stance sole's plane: a loaded foot 3 cm up (one that rests on the other foot or touches the other
+    leg) is not planted, and the weight must not shift onto it."""
+    import dataclasses
+
+    from naomimic.balance.ankle import LANDED, AnkleStrategy, Phase
+
+    robot = load_robot()
+    _, m = settled(standing)
+    lifted = standing.copy()
+    for joint, change in (("RHipPitch", -0.4), ("RKneePitch", 0.8), ("RAnklePitch", -0.4)):
+        lifted[robot.index(joint)] += change
+    estimator = Estimator(kinematics())
+    assert estimator(lifted, m.torso, m.fsr).clearance[1] > 0.03
+    assert estimator(m.q, m.torso, m.fsr).clearance[1] < LANDED and estimator(m.q, m.torso, m.fsr).loaded[1]
+    phases = []
+    for q in (lifted, m.q):  # the same FSR readings, both feet loaded
+        balancer = AnkleStrategy(robot)
+        balancer.set_phase(Phase.LAND, 0)
+        balancer.plan(Support.DOUBLE, dataclasses.replace(m, q=q), 0.01)
+        phases.append(balancer.phase)
+    assert phases == [Phase.LAND, Phase.DOUBLE]
+
+
 def settled(standing: np.ndarray):
     """The robot standing still in ``standing``: its simulator and measurement."""
     sim = Simulation()

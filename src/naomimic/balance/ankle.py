@@ -37,7 +37,8 @@ first brings w back to 0 (the reference never jumps from one sole towards the ot
           centre 4 cm up), hand over to DOUBLE, and tip the robot over onto it; roll and pitch
           PIDs on the stance ankle;
   LAND    the person put the foot down: it is lowered to the floor while the CoM stays over the
-          stance sole, until its FSRs carry load; then DOUBLE.
+          stance sole, until its FSRs carry load and the encoders put its sole on the stance sole's
+          plane (its lowest corner within `LANDED`); then DOUBLE.
 Anti-windup is in the PID; the state comes from encoders, IMU and FSRs only (`state`), the torso's
 orientation from the IMU's fused with its gyro (`attitude`); the command finally compensates the
 servos' static sag under the load (`compliance`).
@@ -56,12 +57,12 @@ import numpy as np
 from ..human.filters import OneEuro
 from ..robot.description import GRAVITY, Robot
 from ..robot.ik import Solver, solve_frame
-from ..robot.kinematics import kinematics, link_frames, rotate, transform
+from ..robot.kinematics import kinematics, link_frames, rotate
 from .attitude import Attitude
 from .compliance import Compliance, compensate
 from .contact import MIN_KNEE, place, upright
 from .pid import PID, Gains
-from .state import BodyState, Estimator, ground
+from .state import BodyState, Estimator, clearance, ground
 from .support import Hull, Support, margin
 
 if TYPE_CHECKING:
@@ -94,6 +95,10 @@ STANCE_X = 0.02  # m: the feet's fore-aft offset is kept within this (the robot 
 STANCE_Y = (0.09, 0.14)  # m: and their lateral distance within this (hip joints are 0.10 m apart)
 SWING_CLEARANCE = 0.01  # m: a released foot's lowest sole corner stays this far above the stance sole's plane
 LIFT_TOLERANCE = 0.001  # m: a change of the swing ankle's raise that takes one more IK solve
+# A landing foot counts as down once its FSRs carry load and the encoders put its sole's lowest corner this close
+# to the stance sole's plane: the FSRs alone took a foot whose sole was 8-11 cm up (touching the other leg: 47 N)
+# for a planted one, the weight shifted onto it, and the robot fell (bvhTools' running clip, at 74.9 s).
+LANDED = 0.01  # m
 UNLOADED = 0.3  # share of the weight on a foot's FSRs below which it may lift, and does not bound the corrections
 SHIFT_ITERATIONS = 3  # rounds of IK and feedforward per tick (each leaves ~1/4 of the shift's change)
 LEANING = ("AnklePitch", "HipPitch", "AnkleRoll", "HipRoll")  # the joints a correction moves, per leg
@@ -214,7 +219,7 @@ class AnkleStrategy:
         elif self.phase == Phase.LAND:
             if wanted == self.stance:
                 self.set_phase(Phase.SINGLE, self.stance)
-            elif state.loaded[1 - self.stance]:
+            elif state.loaded[1 - self.stance] and state.clearance[1 - self.stance] < LANDED:
                 self.set_phase(Phase.DOUBLE, -1)
         self._lifting = wanted == self.stance  # the person has the other foot up (or is lifting it)
 
@@ -436,7 +441,7 @@ def _balanced_ik(targets, floor, planted, stance, anchor, min_knee, previous, ik
         if k < iterations - 1:
             shift += move
         if single >= 0:
-            raised = max(0.0, lift[1 - single] + SWING_CLEARANCE - _clearance(F, floor, feet, corners, origin, single))
+            raised = max(0.0, lift[1 - single] + SWING_CLEARANCE - clearance(F, floor, feet, corners, origin, single))
             change, lift[1 - single] = raised - lift[1 - single], raised  # never below the person's foot
     if abs(change) > LIFT_TOLERANCE:
         F = _placed_ik(targets, floor, planted, shift, stance, anchor, min_knee, lift, previous, ik, chain, placed, q)
@@ -450,19 +455,6 @@ def _placed_ik(targets, floor, planted, shift, stance, anchor, min_knee, lift, p
     place(targets, floor, planted, shift, stance, anchor, min_knee, lift, placed)
     solve_frame(placed, floor, previous, *ik, q)
     return link_frames(q[None], *chain)[0]
-
-
-@numba.njit(cache=True)
-def _clearance(F, floor, feet, corners, origin, stance):
-    """m from the ``stance`` sole's plane (along the torso-frame ``floor`` normal) up to the other sole's
-    lowest corner, for link frames ``F``."""
-    swing = 1 - stance
-    base = transform(F[feet[stance]], origin)
-    low = np.inf
-    for k in range(4):
-        c = transform(F[feet[swing]], corners[swing, k]) - base
-        low = min(low, c[0] * floor[0] + c[1] * floor[1] + c[2] * floor[2])
-    return low
 
 
 @numba.njit(cache=True)

@@ -25,7 +25,9 @@ class BodyState:
     """World axes, torso origin, metres: ``com`` (3,), ``soles`` (2, 3) the sole points under the ankles
     (the sole frames' origins), ground corners of each sole ``corners`` (2, 4, 2) and their means
     ``centres`` (2, 2), ``heading`` (rad, torso yaw), ``load`` the share of the weight on each foot's
-    FSRs (left, right) and ``loaded`` whether each is on the ground."""
+    FSRs (left, right) and ``loaded`` whether each is on the ground; ``clearance`` (2,) how far each
+    sole's lowest corner lies above the other sole's plane (m, from the encoders alone: 0 for both
+    soles flat on one floor)."""
 
     com: np.ndarray
     soles: np.ndarray
@@ -33,6 +35,7 @@ class BodyState:
     centres: np.ndarray
     heading: float
     load: tuple[float, float]
+    clearance: np.ndarray
 
     @property
     def loaded(self) -> tuple[bool, bool]:
@@ -59,7 +62,10 @@ class Estimator:
         com, soles, corners, centres = self._ground(torso)
         forces = fsr.tolist()
         load = (sum(forces[:4]) / self.weight, sum(forces[4:]) / self.weight)
-        return BodyState(com, soles, corners, centres, math.atan2(torso[1, 0], torso[0, 0]), load)
+        F, feet = self._frames, self.feet  # each sole's lowest corner above the other one's plane (its normal: z)
+        above = np.array([clearance(F, np.ascontiguousarray(F[feet[1 - s], :3, 2]), feet, self.corners, self.origin,
+                                    1 - s) for s in range(2)])
+        return BodyState(com, soles, corners, centres, math.atan2(torso[1, 0], torso[0, 0]), load, above)
 
     def turned(self, torso: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
         """(com (3,), centres (2, 2), heading) of the last call's encoders under the rotation ``torso``."""
@@ -84,3 +90,16 @@ def ground(F, torso, coms, masses, feet, corners, origin):
             flat[s, k] = rotate(torso, transform(F[feet[s]], corners[s, k]))[:2]
             centres[s] += 0.25 * flat[s, k]
     return rotated_com(torso, F, coms, masses), soles, flat, centres
+
+
+@numba.njit(cache=True)
+def clearance(F, floor, feet, corners, origin, stance):
+    """m from the ``stance`` sole's plane (along the torso-frame ``floor`` normal) up to the other sole's
+    lowest corner, for link frames ``F``."""
+    swing = 1 - stance
+    base = transform(F[feet[stance]], origin)
+    low = np.inf
+    for k in range(4):
+        c = transform(F[feet[swing]], corners[swing, k]) - base
+        low = min(low, c[0] * floor[0] + c[1] * floor[1] + c[2] * floor[2])
+    return low
