@@ -291,10 +291,11 @@ class MPC:
         for k in range(N):
             for j in range(k + 1):
                 G[k * n:(k + 1) * n, j * m:(j + 1) * m] = powers[k - j] @ B
-        weights = scipy.linalg.block_diag(*([Q] * (N - 1) + [P]))
-        hessian = G.T @ weights @ G + np.kron(np.eye(N), R)
+        weights = [Q] * (N - 1) + [P]  # per predicted state; their block-diagonal matrix, applied by blocks
+        weighted = np.vstack([W @ G[k * n:(k + 1) * n] for k, W in enumerate(weights)])
+        hessian = G.T @ weighted + np.kron(np.eye(N), R)
         self.hessian = (hessian + hessian.T) / 2
-        self.linear = G.T @ weights @ Phi  # q = linear @ x0
+        self.linear = weighted.T @ Phi  # q = linear @ x0 (the weights are symmetric)
         # x_k for k = 0 .. N-1 (x_0 = x0): the rows before the last of Phi, G
         before_Phi = np.vstack([np.eye(n), Phi[:-n]])
         before_G = np.vstack([np.zeros((n, N * m)), G[:-n]])
