@@ -96,8 +96,8 @@ STANCE_Y = (0.09, 0.14)  # m: and their lateral distance within this (hip joints
 SWING_CLEARANCE = 0.01  # m: a released foot's lowest sole corner stays this far above the stance sole's plane
 LIFT_TOLERANCE = 0.001  # m: a change of the swing ankle's raise that takes one more IK solve
 # A landing foot counts as down once its FSRs carry load and the encoders put its sole's lowest corner this close
-# to the stance sole's plane: the FSRs alone took a foot whose sole was 8-11 cm up (touching the other leg: 47 N)
-# for a planted one, the weight shifted onto it, and the robot fell (bvhTools' running clip, at 74.9 s).
+# to the stance sole's plane: the FSRs alone took a foot 8-11 cm up that touched the other shin (47-80 N) for a
+# planted one, and the weight began to shift onto it (bvhTools' running clip, at 74.1 s).
 LANDED = 0.01  # m
 UNLOADED = 0.3  # share of the weight on a foot's FSRs below which it may lift, and does not bound the corrections
 SHIFT_ITERATIONS = 3  # rounds of IK and feedforward per tick (each leaves ~1/4 of the shift's change)
