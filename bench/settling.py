@@ -22,8 +22,9 @@ axis), so that every row is measured alike. Per phase:
     joints' ranges, the servos' ctrlrange, and nothing else) or through the safety layer;
   - MPC: the same cost over a HORIZON of ticks, the LQR's cost-to-go after it, re-planned every tick
     (a QP, DAQP in one workspace) within the limits the safety layer keeps (0.8 x no-load speed, 30 rad/s^2,
-    the joint ranges) and with the centre of pressure inside the support polygon's bounding rectangle in
-    the sole's frame, MARGIN of its half-size from the edges. The centre of pressure is linear in the state:
+    the joint ranges, the ankles' coupled ranges) and with the centre of pressure inside the support
+    polygon's bounding rectangle in the sole's frame, MARGIN of its half-size from the edges. The centre of
+    pressure is linear in the state:
     p = c + (-dL_y/dt, dL_x/dt) / (m g) in the floor's axes, with c the CoM and L the angular momentum
     about the support's centre on the floor; a model without it plans torques that lift a sole's toes
     in 70 ms (the floor cannot pull). Its commands go to the servos as planned. It plans from the true
@@ -56,6 +57,7 @@ import scipy.sparse as sparse
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from naomimic.pipeline import Retargeter  # noqa: E402
+from naomimic.robot.limits import coupled_range, coupled_tables  # noqa: E402
 from naomimic.safety import MAX_ACCELERATION, SPEED_FRACTION, SafetyLayer  # noqa: E402
 from naomimic.sim.sensors import IDEAL, NOISY, SensorModel, Sensors  # noqa: E402
 from naomimic.sim.simulation import Measurement  # noqa: E402
@@ -271,12 +273,12 @@ class Estimator:
 class MPC:
     """The cost over ``HORIZON`` ticks plus the cost-to-go P, within the limits, as a condensed QP in the
     commands U = (u_0 .. u_N-1): the predictions X = Phi x0 + G U. Constraints: the joint ranges (simple
-    bounds), speed |u_k - u_k-1| <= v_max dt, acceleration |u_k - 2 u_k-1 + u_k-2| <= a_max dt^2, and the
-    centre of pressure p_k = p0 + C x_k + D (x_k+1 - x_k) within the support rectangle. Solved by DAQP (a dual
-    active-set solver for dense QPs) in one workspace: the Hessian is factorised once, and each tick
-    updates the linear term and the bounds and starts from the last tick's active set. Every QP solved is
-    kept (``problems``) for `solver_table`. A ``time_limit`` (s) stops a solve that runs over it: that tick
-    the last plan goes on."""
+    bounds), speed |u_k - u_k-1| <= v_max dt, acceleration |u_k - 2 u_k-1 + u_k-2| <= a_max dt^2, the ankles'
+    coupled ranges (AnkleRoll at AnklePitch, linearised: `_coupled`), and the centre of pressure
+    p_k = p0 + C x_k + D (x_k+1 - x_k) within the support rectangle. Solved by DAQP (a dual active-set solver
+    for dense QPs) in one workspace: the Hessian is factorised once, and each tick updates the linear term
+    and the bounds and starts from the last tick's active set. Every QP solved is kept (``problems``) for
+    `solver_table`. A ``time_limit`` (s) stops a solve that runs over it: that tick the last plan goes on."""
 
     def __init__(self, model: Model, command_weight: float = 1.0, time_limit: float | None = None):
         self.model, self.time_limit = model, time_limit
@@ -303,7 +305,8 @@ class MPC:
         self.cop_x = np.kron(np.eye(N), C) @ before_Phi + np.kron(np.eye(N), D) @ Phi
         cop_u = np.kron(np.eye(N), C) @ before_G + np.kron(np.eye(N), D) @ G
         first = np.eye(N) - np.eye(N, k=-1)
-        self.rows = np.vstack([np.kron(first, np.eye(m)), np.kron(first @ first, np.eye(m)), cop_u])
+        coupled, self.coupled = self._coupled(model)
+        self.rows = np.vstack([np.kron(first, np.eye(m)), np.kron(first @ first, np.eye(m)), coupled, cop_u])
         robot, legs = model.sim.robot, model.legs
         dt = model.dt
         self.speed = np.tile(robot.max_velocity[legs] * SPEED_FRACTION * dt, N)
@@ -325,9 +328,34 @@ class MPC:
         step[:m] = last
         turn[:m], turn[m:2 * m] = 2.0 * last - before, -last
         cop = self.cop_x @ x0
-        upper = np.concatenate([self.range[1], step + self.speed, turn + self.acceleration, self.cop[1] - cop])
-        lower = np.concatenate([self.range[0], step - self.speed, turn - self.acceleration, self.cop[0] - cop])
+        upper = np.concatenate([self.range[1], step + self.speed, turn + self.acceleration, self.coupled[1],
+                                self.cop[1] - cop])
+        lower = np.concatenate([self.range[0], step - self.speed, turn - self.acceleration, self.coupled[0],
+                                self.cop[0] - cop])
         return self.linear @ x0, upper, lower
+
+    @staticmethod
+    def _coupled(model: Model) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
+        """Rows and bounds that keep each AnkleRoll within its range at its AnklePitch (`coupled_tables`),
+        the range's edges linearised about the settled command: lo(p0) + lo' dp <= r0 + dr <= hi(p0) + hi' dp
+        as (dr - lo' dp) >= lo(p0) - r0 and (dr - hi' dp) <= hi(p0) - r0, every tick, one row per edge."""
+        robot, c, m, N = model.sim.robot, model.command, len(LEGS), HORIZON
+        rows, lower, upper = [], [], []
+        for (leader, follower), table in coupled_tables(robot).items():
+            if leader not in LEGS:
+                continue
+            p0, r0, h = c[robot.index(leader)], c[robot.index(follower)], 1e-3
+            edges = [coupled_range(table, p) for p in (p0 - h, p0, p0 + h)]
+            for edge in (0, 1):
+                slope = (edges[2][edge] - edges[0][edge]) / (2 * h)
+                row = np.zeros(m)
+                row[LEGS.index(follower)], row[LEGS.index(leader)] = 1.0, -slope
+                rows.append(row)
+                bound = edges[1][edge] - r0
+                lower.append(bound if edge == 0 else -np.inf)
+                upper.append(bound if edge == 1 else np.inf)
+        rows = np.kron(np.eye(N), np.array(rows))
+        return rows, (np.tile(lower, N), np.tile(upper, N))
 
     def plan(self, x0: np.ndarray, last: np.ndarray, before: np.ndarray) -> np.ndarray | None:
         """U (N, m) from the state ``x0`` and the last two commands sent; None if the QP has no solution."""
