@@ -254,10 +254,9 @@ def test_a_released_foot_never_comes_down_on_an_edge():
     kin = kinematics()
     estimator = Estimator(kin)
 
-    def clearance(q):  # the right sole's lowest corner above the left sole's plane (m)
-        F = kin.frames(q[None])[0]
-        base = F[estimator.feet[0]] @ np.append(estimator.origin, 1.0)
-        return min((F[estimator.feet[1]] @ np.append(c, 1.0) - base)[:3] @ floor for c in estimator.corners[1])
+    def clearance(q):  # the right sole's lowest corner above the left sole's plane (m), by the encoders
+        estimator(q, np.eye(3), np.zeros(8))
+        return estimator.clearance(1)
 
     ik = solver()
     assert clearance(ik.solve(place_feet(targets, floor, (True, False)), floor)) < -0.005  # an edge in the floor
@@ -281,8 +280,9 @@ def test_a_landing_foot_counts_as_down_only_on_the_floor(standing):
     for joint, change in (("RHipPitch", -0.4), ("RKneePitch", 0.8), ("RAnklePitch", -0.4)):
         lifted[robot.index(joint)] += change
     estimator = Estimator(kinematics())
-    assert estimator(lifted, m.torso, m.fsr).clearance[1] > 0.03
-    assert estimator(m.q, m.torso, m.fsr).clearance[1] < LANDED and estimator(m.q, m.torso, m.fsr).loaded[1]
+    estimator(lifted, m.torso, m.fsr)
+    assert estimator.clearance(1) > 0.03
+    assert estimator(m.q, m.torso, m.fsr).loaded[1] and estimator.clearance(1) < LANDED
     phases = []
     for q in (lifted, m.q):  # the same FSR readings, both feet loaded
         balancer = AnkleStrategy(robot)

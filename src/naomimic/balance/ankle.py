@@ -219,7 +219,7 @@ class AnkleStrategy:
         elif self.phase == Phase.LAND:
             if wanted == self.stance:
                 self.set_phase(Phase.SINGLE, self.stance)
-            elif state.loaded[1 - self.stance] and state.clearance[1 - self.stance] < LANDED:
+            elif state.loaded[1 - self.stance] and self.estimate.clearance(1 - self.stance) < LANDED:
                 self.set_phase(Phase.DOUBLE, -1)
         self._lifting = wanted == self.stance  # the person has the other foot up (or is lifting it)
 

@@ -25,9 +25,7 @@ class BodyState:
     """World axes, torso origin, metres: ``com`` (3,), ``soles`` (2, 3) the sole points under the ankles
     (the sole frames' origins), ground corners of each sole ``corners`` (2, 4, 2) and their means
     ``centres`` (2, 2), ``heading`` (rad, torso yaw), ``load`` the share of the weight on each foot's
-    FSRs (left, right) and ``loaded`` whether each is on the ground; ``clearance`` (2,) how far each
-    sole's lowest corner lies above the other sole's plane (m, from the encoders alone: 0 for both
-    soles flat on one floor)."""
+    FSRs (left, right) and ``loaded`` whether each is on the ground."""
 
     com: np.ndarray
     soles: np.ndarray
@@ -35,7 +33,6 @@ class BodyState:
     centres: np.ndarray
     heading: float
     load: tuple[float, float]
-    clearance: np.ndarray
 
     @property
     def loaded(self) -> tuple[bool, bool]:
@@ -62,10 +59,14 @@ class Estimator:
         com, soles, corners, centres = self._ground(torso)
         forces = fsr.tolist()
         load = (sum(forces[:4]) / self.weight, sum(forces[4:]) / self.weight)
-        F, feet = self._frames, self.feet  # each sole's lowest corner above the other one's plane (its normal: z)
-        above = np.array([clearance(F, np.ascontiguousarray(F[feet[1 - s], :3, 2]), feet, self.corners, self.origin,
-                                    1 - s) for s in range(2)])
-        return BodyState(com, soles, corners, centres, math.atan2(torso[1, 0], torso[0, 0]), load, above)
+        return BodyState(com, soles, corners, centres, math.atan2(torso[1, 0], torso[0, 0]), load)
+
+    def clearance(self, foot: int) -> float:
+        """m: the lowest corner of ``foot``'s sole (0 left, 1 right) above the other sole's plane (its frame's
+        z: the sole's normal), from the last call's encoders alone: 0 for both soles flat on one floor."""
+        stance = 1 - foot
+        normal = np.ascontiguousarray(self._frames[self.feet[stance], :3, 2])
+        return clearance(self._frames, normal, self.feet, self.corners, self.origin, stance)
 
     def turned(self, torso: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
         """(com (3,), centres (2, 2), heading) of the last call's encoders under the rotation ``torso``."""
