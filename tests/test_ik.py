@@ -105,6 +105,22 @@ def test_straight_arm_and_straight_legs_give_no_jump_and_no_nan():
     assert np.all(np.linalg.norm(np.diff(hand, axis=0), axis=1) < target + 0.002)
 
 
+@pytest.mark.parametrize("joint", ["LShoulderPitch", "LElbowYaw", "RShoulderPitch", "RElbowYaw"])
+def test_a_direction_swung_beyond_reach_and_back_does_not_throw_the_joint_across_its_range(joint):
+    """The person's arm swings 70 deg past the end of ``joint``'s range (into the gap its +-119.5 deg leave),
+    and back: the joint waits at that end, where it used to jump to the other end and back (239 deg)."""
+    n, j = 200, ROBOT.index(joint)
+    q = np.zeros((n, 26))
+    for side in "LR":
+        q[:, ROBOT.index(side + "ElbowRoll")] = math.radians(-60.0 if side == "L" else 60.0)  # bent: yaw defined
+    q[:, j] = ROBOT.upper[j] - math.radians(20.0) + math.radians(90.0) * np.sin(np.linspace(0.0, math.pi, n))
+    sol = naomimic.inverse_kinematics_batch(forward_kinematics_batch(q))
+    step = np.abs(np.diff(sol, axis=0)).max(axis=0)
+    assert step.max() < 0.1, dict(zip(ROBOT.joint_names, step.round(3)))
+    assert sol[:, j].max() == pytest.approx(ROBOT.upper[j])
+    np.testing.assert_allclose(sol[-1, j], q[-1, j], atol=1e-9)
+
+
 @given(st.lists(st.floats(-2, 2), min_size=36, max_size=36), st.lists(st.floats(-1, 1), min_size=3, max_size=3))
 @settings(max_examples=300, deadline=None)
 def test_any_targets_give_a_solution_within_all_limits(values, normal):

@@ -59,6 +59,22 @@ def _fade(previous: float, new: float, confidence: float) -> float:
     return previous + min(max(confidence, 0.0), 1.0) ** 2 * (new - previous)
 
 
+@numba.njit(cache=True)
+def _within(angle: float, previous: float, lo: float, hi: float) -> float:
+    """``angle`` (rad, from atan2) clipped to [lo, hi], a range narrower than 2 pi. An angle in the gap
+    beyond both ends (a direction the joint cannot reach) goes to the end with the least direction error
+    (round the circle) plus travel from ``previous``, not to the nearer round the circle alone: a direction
+    that swings into the gap and back would otherwise throw the joint across its whole range and back
+    (ShoulderPitch and ElbowYaw, 239 deg within a frame: four times each on the built-in motion, 43 on CMU
+    13_29), which the safety layer then plays at full speed."""
+    if lo <= angle <= hi:
+        return angle
+    beyond = angle if angle > hi else angle + 2.0 * math.pi  # the gap runs from hi to lo + 2 pi
+    to_lo = lo + 2.0 * math.pi - beyond + abs(previous - lo)
+    to_hi = beyond - hi + abs(previous - hi)
+    return lo if to_lo < to_hi else hi
+
+
 # Vectors are 3-tuples of floats, which numba keeps in registers.
 
 @numba.njit(cache=True)
@@ -141,14 +157,14 @@ def _arm(upper, fore, phi, lo, hi, q):
     u = _unit(upper)
     if math.isnan(u[0]):
         return
-    p = clamp(_fade(q[0], math.atan2(-u[2], u[0]), math.hypot(u[0], u[2]) / ARM_OFF_SIDE), lo[0], hi[0])
+    p = _fade(q[0], _within(math.atan2(-u[2], u[0]), q[0], lo[0], hi[0]), math.hypot(u[0], u[2]) / ARM_OFF_SIDE)
     r = clamp(math.atan2(u[1], u[0] * math.cos(p) - u[2] * math.sin(p)) - phi, lo[1], hi[1])
     q[0], q[1] = p, r
     w = _unit(fore)
     if math.isnan(w[0]):
         return
     w = _undo_z(_undo_y(w, p), r)
-    y = clamp(_fade(q[2], math.atan2(-w[2], -w[1]), math.hypot(w[1], w[2]) / ELBOW_BEND), lo[2], hi[2])
+    y = _fade(q[2], _within(math.atan2(-w[2], -w[1]), q[2], lo[2], hi[2]), math.hypot(w[1], w[2]) / ELBOW_BEND)
     e = clamp(math.atan2(w[1] * math.cos(y) + w[2] * math.sin(y), w[0]), lo[3], hi[3])
     q[2], q[3] = y, e
 
