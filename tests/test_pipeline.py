@@ -135,6 +135,21 @@ def test_real_clips_are_retargeted_within_every_limit(shared_mocap, clip):
     assert_within_every_limit(trajectory.q, trajectory.times)
 
 
+@given(st.lists(st.floats(0.0, 1.0), min_size=26, max_size=26), st.lists(st.floats(0.0, 1.0), min_size=26, max_size=26),
+       st.lists(st.floats(-1.0, 1.0), min_size=26, max_size=26), st.floats(0.005, 0.03))
+@settings(max_examples=100, deadline=None)
+def test_a_smooth_motion_near_the_limits_keeps_them(centres, amplitudes, phases, dt):
+    """Sines of every joint at 0.3-2.3 Hz, some reaching past their ranges and speeds: never a limit broken."""
+    span = ROBOT.upper - ROBOT.lower
+    centre, amplitude = ROBOT.lower + np.array(centres) * span, np.array(amplitudes) * span
+    times = np.arange(0.0, 2.0, dt)
+    frequency = 0.3 + 2.0 * np.abs(np.array(phases))
+    targets = centre + amplitude * np.sin(2 * np.pi * frequency * times[:, None] + 3.0 * np.array(phases))
+    layer = SafetyLayer(ROBOT)
+    layer.reset(clip_to_limits(targets[0], ROBOT))
+    assert_within_every_limit(np.array([layer.q.copy()] + [layer(target, dt) for target in targets[1:]]), times)
+
+
 def test_safety_reaches_a_reachable_target_and_stops():
     times = np.arange(0, 3, 0.01)
     goal = clip_to_limits(np.full(26, 0.5), ROBOT)
