@@ -84,12 +84,14 @@ def assert_within_every_limit(commands: np.ndarray, times: np.ndarray) -> None:
 @given(st.lists(st.lists(st.floats(-3, 3), min_size=26, max_size=26), min_size=1, max_size=4),
        st.floats(0.001, 0.1), st.integers(1, 12))
 @settings(max_examples=200, deadline=None)
-def test_safety_never_exceeds_position_speed_or_acceleration_limits(targets, dt, hold):
-    """Targets anywhere, each held for ``hold`` steps, so that joints are caught moving when the next comes."""
+@pytest.mark.parametrize("track", [False, True])
+def test_safety_never_exceeds_position_speed_or_acceleration_limits(track, targets, dt, hold):
+    """Targets anywhere, each held for ``hold`` steps, so that joints are caught moving when the next comes;
+    stopping at them or tracking them."""
     layer = SafetyLayer(ROBOT)
     layer.reset(clip_to_limits(np.zeros(26), ROBOT))
     rest = [layer.q.copy()] * 2
-    commands = rest + [layer(np.array(target), dt) for target in targets for _ in range(hold)]
+    commands = rest + [layer(np.array(target), dt, track=track) for target in targets for _ in range(hold)]
     assert_within_every_limit(np.array(commands), dt * np.arange(len(commands)))
 
 
@@ -138,8 +140,10 @@ def test_real_clips_are_retargeted_within_every_limit(shared_mocap, clip):
 @given(st.lists(st.floats(0.0, 1.0), min_size=26, max_size=26), st.lists(st.floats(0.0, 1.0), min_size=26, max_size=26),
        st.lists(st.floats(-1.0, 1.0), min_size=26, max_size=26), st.floats(0.005, 0.03))
 @settings(max_examples=100, deadline=None)
-def test_a_smooth_motion_near_the_limits_keeps_them(centres, amplitudes, phases, dt):
-    """Sines of every joint at 0.3-2.3 Hz, some reaching past their ranges and speeds: never a limit broken."""
+@pytest.mark.parametrize("track", [False, True])
+def test_a_smooth_motion_near_the_limits_keeps_them(track, centres, amplitudes, phases, dt):
+    """Sines of every joint at 0.3-2.3 Hz, some reaching past their ranges and speeds: never a limit broken,
+    stopping at them or tracking them."""
     span = ROBOT.upper - ROBOT.lower
     centre, amplitude = ROBOT.lower + np.array(centres) * span, np.array(amplitudes) * span
     times = np.arange(0.0, 2.0, dt)
@@ -147,7 +151,29 @@ def test_a_smooth_motion_near_the_limits_keeps_them(centres, amplitudes, phases,
     targets = centre + amplitude * np.sin(2 * np.pi * frequency * times[:, None] + 3.0 * np.array(phases))
     layer = SafetyLayer(ROBOT)
     layer.reset(clip_to_limits(targets[0], ROBOT))
-    assert_within_every_limit(np.array([layer.q.copy()] + [layer(target, dt) for target in targets[1:]]), times)
+    commands = [layer.q.copy()] + [layer(target, dt, track=track) for target in targets[1:]]
+    assert_within_every_limit(np.array(commands), times)
+
+
+@pytest.mark.parametrize("frequency, amplitude", [(0.5, 0.5), (1.0, 0.5), (2.0, 0.1)])
+def test_a_planned_motion_within_the_limits_is_tracked_exactly_where_stopping_lags_it(frequency, amplitude):
+    """An elbow's sine within the speed and acceleration limits (at most 3.1 rad/s, 20 rad/s^2), begun at
+    full speed from rest: tracked (a controller's plan), it is followed to 1e-9 rad once caught up; stopping
+    at each target (the default) lags it, by up to 7 deg at 1 Hz."""
+    elbow, dt = ROBOT.index("LElbowRoll"), 0.01
+    times = np.arange(0.0, 3.0, dt)
+    start = clip_to_limits(np.zeros(26), ROBOT)
+    start[elbow] = 0.5 * (ROBOT.lower[elbow] + ROBOT.upper[elbow])
+    targets = np.tile(start, (len(times), 1))
+    targets[:, elbow] += amplitude * np.sin(2 * np.pi * frequency * times)
+    late = times > 0.5
+    for track in (True, False):
+        layer = SafetyLayer(ROBOT)
+        layer.reset(start)
+        commands = np.array([layer(target, dt, track=track) for target in targets])
+        assert_within_every_limit(commands, times)
+        lag = np.abs(commands[late] - targets[late]).max()
+        assert lag < 1e-9 if track else lag > 1e-3
 
 
 def test_safety_reaches_a_reachable_target_and_stops():

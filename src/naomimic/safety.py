@@ -1,15 +1,26 @@
 """The safety layer: every command to every output passes here, and leaves within NAO's limits.
 
-Per joint and per command interval dt, from the last command (q, v) towards a target q*:
-    e      = q* - q
-    v_des  = sign(e) min(v_max, v_brake(|e|), |e| / dt)        (can still brake to a stop at q*)
+Per joint and per command interval dt, from the last command (q, v) towards a target q* (clipped into the
+joint and coupled ranges), in one of two ways:
+- stopping (the default): each target is a point to stop at,
+      v_des = sign(e) min(v_brake(|e|), |e| / dt),   e = q* - q.
+  The command never passes a point the target did not reach, but it follows a target that moves faster
+  than ~2 a_max dt (0.6 rad/s at 100 Hz) late: a 1 Hz elbow sine of 0.5 rad by up to 7 deg;
+- tracking (``track=True``, for commands a controller planned within the limits): the target's own velocity
+  w = clip((q* - q*_last) / dt, +-v_max) carries the command along, and a closing speed brings it onto the
+  target as it was, moving with it:
+      v_des = w + sign(e) min(v_brake(|e|), |e| / dt),   e = q* - w dt - q,
+      clipped to [-v_brake(q - lower), v_brake(upper - q)]   (it can still brake before the range).
+  A target that moves within the speed and acceleration limits is followed exactly; one that outruns them
+  and turns is overshot by up to v^2 / (2 a_max) (README, Limitations), hence not the default.
+Then, either way:
     v_brake(e) = (n + f) a_max dt, the fastest speed from which steps of decreasing speed
                  (v, v - a_max dt, ..., f a_max dt, 0) cover exactly e: with x = e / (a_max dt^2),
                  n = floor(sqrt(1/4 + 2x) - 1/2) and f = (x - n(n+1)/2) / (n+1);
                  where the steps to come are known and uneven (a clip's frame times), the fastest v
                  from which braking over them stops within e, bisected (a long step followed by
                  shorter ones cannot otherwise stop in time)
-    v      = clip(v_des, v - a_max dt, v + a_max dt)             (acceleration limit)
+    v      = clip(clip(v_des, +-v_max), v - a_max dt, v + a_max dt)   (speed and acceleration limits)
     q     <- clip(q + v dt) to the joint range, then to the coupled range (AnkleRoll(AnklePitch),
               HeadPitch(HeadYaw)); RHipYawPitch = LHipYawPitch (one motor).
 A coupled range moves with its leader (AnklePitch, HeadYaw). So that it never has to push its follower
@@ -124,19 +135,26 @@ def braking_speed(e, amax, dt, future, even):
 
 
 @numba.njit(cache=True)
-def limit_step(target, q, v, dt, future, lower, upper, vmax, amax, couplings, tables, hips, out_q, out_v):
+def limit_step(target, last_goal, track, q, v, dt, future, lower, upper, vmax, amax, couplings, tables, hips,
+               out_q, out_v, out_goal):
     """One command: (q, v) -> (out_q, out_v) towards ``target``, which is first clipped to the joint and
-    coupled ranges (braking towards the range, not into it) with RHipYawPitch = LHipYawPitch (``hips``);
+    coupled ranges (``out_goal``; braking towards the range, not into it) with RHipYawPitch = LHipYawPitch
+    (``hips``); if ``track``, carried along at the clipped target's own velocity since ``last_goal``;
     couplings rows [leader, follower, table]."""
     goal = clip_vector(target, lower, upper, couplings, tables)
     goal[hips[1]] = goal[hips[0]]
+    out_goal[:] = goal
     even = True
     for h in future:
         even = even and abs(h - dt) <= 1e-9 * dt
     for i in range(q.shape[0]):
-        e = goal[i] - q[i]
-        speed = min(vmax[i], braking_speed(abs(e), amax[i], dt, future, even), abs(e) / dt)
-        vi = clamp(math.copysign(speed, e), v[i] - amax[i] * dt, v[i] + amax[i] * dt)
+        moving = clamp((goal[i] - last_goal[i]) / dt, -vmax[i], vmax[i]) if track else 0.0
+        e = goal[i] - moving * dt - q[i]  # the gap to the goal as it was, moving with it
+        speed = moving + math.copysign(min(braking_speed(abs(e), amax[i], dt, future, even), abs(e) / dt), e)
+        if track:
+            speed = clamp(speed, -braking_speed(max(q[i] - lower[i], 0.0), amax[i], dt, future, even),
+                          braking_speed(max(upper[i] - q[i], 0.0), amax[i], dt, future, even))
+        vi = clamp(clamp(speed, -vmax[i], vmax[i]), v[i] - amax[i] * dt, v[i] + amax[i] * dt)
         out_q[i] = clamp(q[i] + vi * dt, lower[i], upper[i])
     for c in range(couplings.shape[0]):
         leader, follower, table = couplings[c, 0], couplings[c, 1], tables[couplings[c, 2]]
@@ -148,7 +166,8 @@ def limit_step(target, q, v, dt, future, lower, upper, vmax, amax, couplings, ta
 
 
 class SafetyLayer:
-    """Streaming limiter: ``layer(target, dt)`` -> the next safe command (rad, NAOqi order)."""
+    """Streaming limiter: ``layer(target, dt)`` -> the next safe command (rad, NAOqi order), stopping at
+    the target or (``track=True``) tracking its motion (module docstring)."""
 
     def __init__(self, robot: Robot, speed_fraction: float = SPEED_FRACTION,
                  max_acceleration: float = MAX_ACCELERATION):
@@ -167,21 +186,24 @@ class SafetyLayer:
         self.q = clip_to_limits(np.array(q, float), self.robot)
         self.q[self._hips[1]] = self.q[self._hips[0]]
         self.v = np.zeros_like(self.q) if v is None else np.array(v, float)
+        self.goal = self.q.copy()  # the last target, clipped into the ranges (its motion is the goal's velocity)
 
-    def __call__(self, target: np.ndarray, dt: float, future: np.ndarray | None = None) -> np.ndarray:
+    def __call__(self, target: np.ndarray, dt: float, future: np.ndarray | None = None, track: bool = False
+                 ) -> np.ndarray:
         """The command ``dt`` s after the last, braking as if the steps after it had the lengths ``future``
-        (s, > 0, the last repeated; default: ``dt`` each; a clip with uneven frame times knows them)."""
+        (s, > 0, the last repeated; default: ``dt`` each; a clip with uneven frame times knows them);
+        ``track``: the target was planned within the limits, follow its motion."""
         if self.q is None:
             self.reset(target)
             return self.q.copy()
-        q, v = np.empty_like(self.q), np.empty_like(self.q)
+        q, v, goal = np.empty_like(self.q), np.empty_like(self.q), np.empty_like(self.q)
         dt = max(dt, 1e-6)
         if future is None or not len(future):
             self._step[0] = dt
             future = self._step
-        limit_step(np.asarray(target, float), self.q, self.v, dt, future, self.lower, self.upper,
-                   self.vmax, self.amax, self.couplings, self.tables, self._hips, q, v)
-        self.q, self.v = q, v
+        limit_step(np.asarray(target, float), self.goal, track, self.q, self.v, dt, future, self.lower,
+                   self.upper, self.vmax, self.amax, self.couplings, self.tables, self._hips, q, v, goal)
+        self.q, self.v, self.goal = q, v, goal
         return q.copy()
 
 
