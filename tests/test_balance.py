@@ -359,6 +359,7 @@ class _Delegate:
     phase = property(lambda self: self._inner.phase)
     weight = property(lambda self: self._inner.weight)
     status = property(lambda self: self._inner.status)
+    planned = property(lambda self: self._inner.planned)
 
     def plan(self, human, measurement, dt, weight):
         self.calls["plan"] += 1
@@ -376,11 +377,9 @@ class _Delegate:
 def test_a_balancer_of_ones_own_plugs_in_through_the_balancer_calls_alone():
     """The closed loop needs nothing of its balancer beyond `Balancer`: wrapped so that nothing else is
     there, the ankle strategy imitates the one-leg stand exactly as it does unwrapped."""
-    from naomimic.balance.ankle import AnkleStrategy, BalanceGains
-    from naomimic.sim.loop import simulate
+    from naomimic.sim.loop import ankle_strategy, simulate
 
-    robot = load_robot()
-    wrapped = _Delegate(AnkleStrategy(robot, BalanceGains.of(robot)))
+    wrapped = _Delegate(ankle_strategy(load_robot()))
     result, plain = simulate(MOTION, balancer=wrapped), simulate(MOTION)
     ticks = len(result.times)  # and the start: a plan and a solve to pose the robot, then one more plan
     assert wrapped.calls == {"plan": ticks + 2, "solve": ticks + 1, "correct": ticks}

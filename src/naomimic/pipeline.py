@@ -158,5 +158,5 @@ class Retargeter:
         if self.balancer is not None:
             q = self.balancer.correct(q, dt)
         if self.safety is not None:
-            q = self.safety(q, dt)
+            q = self.safety(q, dt, track=self.balancer is not None and self.balancer.planned)
         return q

@@ -28,6 +28,7 @@ class Balancer(Protocol):
     phase: Phase  # DOUBLE, SHIFT, SINGLE or LAND
     weight: float  # the share of the way the weight has gone from both soles' centre to the stance sole
     status: BalanceStatus  # what it saw and did on the last tick
+    planned: bool  # whether its last command was planned within the limits (the safety layer then tracks it)
 
     def plan(self, human: Support, measurement: Measurement, dt: float, weight: Support) -> None:
         """Read the robot (``measurement``) and the person (their support feet ``human``, and the foot

@@ -41,7 +41,9 @@ first brings w back to 0 (the reference never jumps from one sole towards the ot
           plane (its lowest corner within `LANDED`); then DOUBLE.
 Anti-windup is in the PID; the state comes from encoders, IMU and FSRs only (`state`), the torso's
 orientation from the IMU's fused with its gyro (`attitude`); the command finally compensates the
-servos' static sag under the load (`compliance`).
+servos' static sag under the load (`compliance`). With a ``stance_mode`` (`stance.StanceMode`), a pose the
+person holds on both feet or on one is balanced by a model-predictive controller instead of the PIDs, for
+as long as it holds.
 """
 
 from __future__ import annotations
@@ -62,6 +64,7 @@ from .attitude import Attitude
 from .compliance import Compliance, compensate
 from .contact import MIN_KNEE, place, upright
 from .pid import PID, Gains
+from .stance import StanceMode
 from .state import BodyState, Estimator, clearance, ground
 from .support import Hull, Support, margin
 
@@ -164,7 +167,7 @@ class AnkleStrategy:
     ``balancer.solve(solver, targets, floor, previous)`` -> the IK's q, ``balancer.correct(q, dt)`` -> command."""
 
     def __init__(self, robot: Robot, gains: BalanceGains | None = None, shift_margin: float = SHIFT_MARGIN,
-                 shift_time: float = SHIFT_TIME, attitude: Attitude | None = None):
+                 shift_time: float = SHIFT_TIME, attitude: Attitude | None = None, stance_mode: StanceMode | None = None):
         gains = gains or BalanceGains.of(robot)
         self.robot, self.gains, self.shift_margin, self.shift_time = robot, gains, shift_margin, shift_time
         self.weight = 0.0  # w: the reference's share of the stance sole centre
@@ -178,6 +181,7 @@ class AnkleStrategy:
         self.damping = (gains.double_pitch.damping, gains.double_roll.damping)  # (pitch, roll) s
         self.phase, self.stance = Phase.DOUBLE, -1
         self.status: BalanceStatus | None = None
+        self.stance_mode = stance_mode  # the held pose's MPC (`stance`), or None: the PIDs alone
         self.feedback = True  # False: the feedback output is frozen (open loop, for the step-response experiment)
         self.disturbance = np.zeros(2)  # (b, a) rad added to the corrections (the experiment's tilt)
         self.stance_offset: np.ndarray | None = None  # left - right sole offset (torso frame), see plan
@@ -188,6 +192,7 @@ class AnkleStrategy:
         self._capture = np.zeros(2)  # the capture point's tilt (rad): the PIDs' input
         self._lifting = False  # whether the person stands on the stance foot (see _advance)
         self._gyro = np.zeros(3)  # the torso's angular rate (rad/s, torso axes), from the IMU
+        self._measurement: Measurement | None = None  # the last reading
         self._bearing = BOTH  # the feet carrying at least `UNLOADED` of the weight (FSRs), see `correct`
         self._posed = ((-1, np.eye(3)), (-1, np.eye(3)))  # (stance sole, torso orientation) of the last 2 poses
         self._floor: np.ndarray | None = None  # the last solved pose's floor normal (torso frame), see `solve`
@@ -242,7 +247,7 @@ class AnkleStrategy:
         torso = self.attitude(measurement.torso, measurement.gyro, dt)
         state = self.estimate(measurement.q, torso, measurement.fsr)
         turned = self.estimate.turned(self.attitude.propagated)  # the rate's end point (see `_sense`)
-        self._gyro = measurement.gyro
+        self._gyro, self._measurement = measurement.gyro, measurement
         if self.stance_offset is None:  # the feet's placement at the start, within a safe stance, kept
             offset = torso.T @ (state.soles[0] - state.soles[1])
             self.stance_offset = np.array([np.clip(offset[0], -STANCE_X, STANCE_X),
@@ -286,6 +291,12 @@ class AnkleStrategy:
         self._posed = self._posed[1:] + ((foot, torso),)
         return q
 
+    @property
+    def planned(self) -> bool:
+        """Whether the last command was planned within the limits (the stance mode's), so that the safety
+        layer only checks it (tracking) instead of shaping it."""
+        return self.stance_mode is not None and self.stance_mode.planned
+
     def loaded(self) -> np.ndarray:
         """(2,) bool: the legs the corrections act on, both feet's while both are planted (DOUBLE, SHIFT),
         else the stance leg's."""
@@ -324,6 +335,13 @@ class AnkleStrategy:
             (before, R0), (now, R1) = self._posed
             _damp(out, self._legs, loaded, self.damping[0], self.damping[1], self._gyro, R0, R1,
                   before == now and dt > 0, dt)
+        if self.stance_mode is not None:
+            settled = ((self.phase == Phase.DOUBLE and self.weight == 0.0) or (self.phase == Phase.SINGLE
+                                                                               and self.weight == 1.0))
+            support = (-1 if self.phase == Phase.DOUBLE else self.stance) if settled else None
+            holdable = settled and self._rate < STILL and not self.disturbance.any()
+            held = self.stance_mode(q, out, self._measurement, holdable, support, self.feedback)
+            out = out if held is None else held
         gcom, reference, polygon, inside = self._report
         self.status = BalanceStatus(self.phase, self.stance, gcom, reference, polygon, inside, self._theta,
                                     self._capture, np.array([b, a]),

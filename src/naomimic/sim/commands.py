@@ -85,7 +85,7 @@ def _plot(path: Path, responses, pushes=()) -> None:
 def cmd_step_response(args: argparse.Namespace) -> int:
     from .step_response import StepExperiment
 
-    experiment = StepExperiment(args.phase, args.robot, loop=args.loop)
+    experiment = StepExperiment(args.phase, args.robot, loop=args.loop, held=not args.pids)
     responses = [experiment.run(tilt_deg=args.tilt_deg, closed_loop=closed) for closed in (True, False)]
     pushes = [experiment.push(side=side) for side in (0, 1)] if args.push else []
     summary = [r.summary() for r in responses + pushes]
@@ -157,6 +157,8 @@ def register(sub, parents: dict) -> None:
                    help="also push the torso each way (the tuning's push: the capture point 80 %% of the way to the"
                         " support polygon's edge), feedback on")
     r.add_argument("--loop", choices=LOOP_NAMES, default="simulator", help=LOOP_HELP)
+    r.add_argument("--pids", action="store_true",
+                   help="the ankle strategy's PIDs alone (what `tune` tunes), without the held pose's MPC")
     add_output(r, "--json", help="write the results to OUT.json")
     add_output(r, "--plot", help="plot the responses to OUT.png")
     r.set_defaults(run=cmd_step_response)

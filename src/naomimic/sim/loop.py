@@ -18,12 +18,13 @@ import numpy as np
 from ..balance import Balancer
 from ..balance.ankle import BALANCED_SMOOTHING, AnkleStrategy, BalanceGains, BalanceStatus, Phase
 from ..balance.contact import place_feet
+from ..balance.stance import StanceMode
 from ..balance.support import Support, detect_support
 from ..human.filters import OneEuro, filter_track
 from ..human.mapping import mapping
 from ..human.skeleton import Skeleton
 from ..pipeline import Retargeter, Trajectory, resample
-from ..robot.description import DEFAULT_VERSION, load_robot
+from ..robot.description import DEFAULT_VERSION, Robot, load_robot
 from ..robot.ik import solver
 from ..robot.limits import within_limits
 from .sensors import IDEAL, SensorModel
@@ -47,6 +48,15 @@ class Loop:
 # know, and interpolates over the one after; traced through the stand-in, outputs/standin.py): the worst
 # case, 3 ticks. Each has its own balance gains (nao.toml [balance.LOOP]).
 LOOPS = {"simulator": Loop(CONTROL_RATE, 0), "naoqi": Loop(50.0, 3)}
+
+
+def ankle_strategy(robot: Robot, loop: str = "simulator", sensors: SensorModel = IDEAL,
+                   gains: BalanceGains | None = None, held: bool = True) -> AnkleStrategy:
+    """The ankle strategy for ``loop`` with ``gains`` (default: those tuned for it), and if ``held``, on the
+    simulator's loop, the held pose's MPC (`balance.stance`) for the robot's ``sensors``. On NAOqi's loop
+    (50 Hz, 60 ms late) the MPC does not yet beat the PIDs in every phase (README, Limitations)."""
+    mode = StanceMode(robot.version, LOOPS[loop].rate, sensors) if held and loop == "simulator" else None
+    return AnkleStrategy(robot, gains or BalanceGains.of(robot, loop), stance_mode=mode)
 
 
 @dataclass
@@ -122,14 +132,14 @@ def simulate(skeleton: Skeleton, version: str = DEFAULT_VERSION, *, balance: boo
     """Imitate ``skeleton`` with the simulated NAO; ``balance=False`` runs without the ankle strategy.
     ``smoothing`` defaults to `BALANCED_SMOOTHING` with balance and to the One Euro defaults without;
     ``sensors``: what the controller's readings get wrong (exact by default); ``balancer``: one of
-    your own (a `naomimic.balance.Balancer`; default: `AnkleStrategy` with the robot's gains tuned for
-    ``loop``); ``loop``: the control loop's rate and latency (`LOOPS`; the readings as late as the larger
+    your own (a `naomimic.balance.Balancer`; default: `ankle_strategy` for ``loop`` and ``sensors``); ``loop``: the control loop's rate and latency (`LOOPS`; the readings as late as the larger
     of its latency and the sensors', which stand for the same delay, a DCM cycle)."""
     timing = LOOPS[loop]
     smoothing = smoothing or (BALANCED_SMOOTHING if balance else OneEuro())
     clip = resample(skeleton, timing.rate)
-    sim = Simulation(version, replace(sensors, latency=max(sensors.latency, timing.latency)))
-    balancer = (balancer or AnkleStrategy(sim.robot, BalanceGains.of(sim.robot, loop))) if balance else None
+    sensors = replace(sensors, latency=max(sensors.latency, timing.latency))
+    sim = Simulation(version, sensors)
+    balancer = (balancer or ankle_strategy(sim.robot, loop, sensors)) if balance else None
     retargeter = Retargeter(version, smoothing=smoothing, balancer=balancer)
     m = start(sim, retargeter, clip.positions[0])
     dt = 1.0 / timing.rate

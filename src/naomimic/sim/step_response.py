@@ -35,7 +35,7 @@ from ..balance.ankle import AnkleStrategy, BalanceGains, Phase
 from ..pipeline import Retargeter
 from ..robot.description import DEFAULT_VERSION, GRAVITY
 from ..sources.builtin import builtin_motion, timeline
-from .loop import LOOPS, start
+from .loop import LOOPS, ankle_strategy, start
 from .sensors import SensorModel
 from .simulation import Simulation
 
@@ -151,11 +151,13 @@ class Unsettled(RuntimeError):
 class StepExperiment:
     """The robot settled in ``phase`` with given gains, snapshotted, so that many responses start from
     one state: each set of gains settles on its own (its PIDs' integrals are its own), from the same
-    start, and the last one's snapshot is kept for the responses that follow."""
+    start, and the last one's snapshot is kept for the responses that follow. ``held``: the balancer as
+    shipped (`loop.ankle_strategy`: on the simulator's loop, the held pose's MPC engages while it settles
+    and takes the responses); else the PIDs alone (what `naomimic tune` tunes)."""
 
     def __init__(self, phase: str = "double", version: str = DEFAULT_VERSION, settle: float = 4.0,
-                 loop: str = "simulator", gains: BalanceGains | None = None):
-        self.phase, self.version, self.settle = phase, version, settle
+                 loop: str = "simulator", gains: BalanceGains | None = None, held: bool = False):
+        self.phase, self.version, self.settle, self.loop, self.held = phase, version, settle, loop, held
         self.wanted, self.axis = PHASES[phase]
         self.rate = LOOPS[loop].rate
         self.frame = _stance_pose(phase)
@@ -186,8 +188,8 @@ class StepExperiment:
     def _settle(self, gains: BalanceGains) -> tuple:
         """(gains, snapshot): the robot started in the posture and held there with ``gains`` for
         ``settle`` s, and as long as it takes (up to 6 s more) to reach the phase."""
-        retargeter = Retargeter(self.version, balancer=AnkleStrategy(self.sim.robot, gains))
-        balancer = retargeter.balancer
+        balancer = ankle_strategy(self.sim.robot, self.loop, self.sim.sensors.model, gains, self.held)
+        retargeter = Retargeter(self.version, balancer=balancer)
         self.m = start(self.sim, retargeter, self.frame)
         self.t = 0.0
         while self.t < self.settle or (balancer.phase != self.wanted and self.t < self.settle + 6.0):
@@ -269,6 +271,6 @@ class StepExperiment:
 
 def step_response(phase: str = "double", tilt_deg: float = 4.0, *, closed_loop: bool = True,
                   version: str = DEFAULT_VERSION, gains: BalanceGains | None = None,
-                  loop: str = "simulator") -> StepResponse:
+                  loop: str = "simulator", held: bool = False) -> StepResponse:
     """Run the experiment once for ``phase`` ("double", "single-pitch", "single-roll") on ``loop``."""
-    return StepExperiment(phase, version, loop=loop).run(gains, tilt_deg, closed_loop)
+    return StepExperiment(phase, version, loop=loop, held=held).run(gains, tilt_deg, closed_loop)
