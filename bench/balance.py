@@ -2,9 +2,10 @@
 
     cd /work/main && .venv/bin/python bench/balance.py [--mocap ../shared/mocap]
 
-Table 1: the step-response experiment (`naomimic step-response`) per phase, closed and open loop,
-against the seed's settling times (2.4 s double, 0.75 s single pitch, 2.7 s single roll); then the
-pushes the tuning also weighs (`StepExperiment.push`): a 0.1 s push on the torso, each way along the axis,
+Table 1: the step-response experiment (`naomimic step-response`) per phase, closed and open loop, with
+the balancer as shipped (the held pose's MPC engages while the robot settles, and takes the response) and
+with the ankle strategy's PIDs alone (`--pids`, what `naomimic tune` tunes), against the seed's settling
+times (2.4 s double, 0.75 s single pitch, 2.7 s single roll); then the pushes the tuning also weighs (`StepExperiment.push`): a 0.1 s push on the torso, each way along the axis,
 that moves the capture point 80 % of the way to the support polygon's edge, closed and open loop. Then
 the same on `naomimic run`'s loop through NAOqi (50 Hz, the readings 60 ms late), with the gains tuned
 for the simulator's loop and with those tuned for this one.
@@ -57,27 +58,31 @@ TARGET = {"double": 0.5, "single-pitch": 0.3, "single-roll": 0.5}
 GAINS = {"simulator": "the simulator loop's", "naoqi": "the NAOqi loop's"}  # nao.toml [balance.LOOP]
 
 
+BALANCERS = {True: "as shipped (the MPC once held)", False: "the PIDs alone"}  # StepExperiment's ``held``
+
+
 def step_tables(tilt: float) -> list[str]:
-    steps = ["| phase | tilt (deg) | settling closed (s) | overshoot closed | steady state closed (deg) "
+    steps = ["| phase | balancer | tilt (deg) | settling closed (s) | overshoot closed | steady state closed (deg) "
              "| settling open (s) | overshoot open | steady state open (deg) | seed settling (s) | target (s) |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
-    pushes = ["| phase | push | impulse (N s) | closed: peak (deg) | closed: recovery (s) | open: peak (deg) "
-              "| open: recovery (s) |", "|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    pushes = ["| phase | balancer | push | impulse (N s) | closed: peak (deg) | closed: recovery (s) | open: peak (deg) "
+              "| open: recovery (s) |", "|---|---|---|---|---|---|---|---|"]
     for phase in SEED:
-        experiment = StepExperiment(phase)
-        closed, opened = (experiment.run(tilt_deg=tilt, closed_loop=c) for c in (True, False))
-        fmt = lambda r: (("fell", "-", "-") if r.fell else
-                         (f"{r.settling_time:.2f}", f"{100 * r.overshoot:.0f} %", f"{math.degrees(r.final):.2f}"))
-        steps.append(f"| {phase} | {tilt:g} | {' | '.join(fmt(closed))} | {' | '.join(fmt(opened))} | {SEED[phase]} "
-                     f"| <= {TARGET[phase]} |")
-        axis = "xy"[experiment.axis]
-        for side in (0, 1):
-            cells = []
-            for closed_loop in (True, False):
-                r = experiment.push(side=side, closed_loop=closed_loop)
-                cells += ["fell", "-"] if r.fell else [f"{math.degrees(r.peak):.1f}", f"{r.recovery_time:.2f}"]
-            impulse = abs(experiment.impulses[side])
-            pushes.append(f"| {phase} | {'-+'[side]}{axis} | {impulse:.2f} | {' | '.join(cells)} |")
+        for held, balancer in BALANCERS.items():
+            experiment = StepExperiment(phase, held=held)
+            closed, opened = (experiment.run(tilt_deg=tilt, closed_loop=c) for c in (True, False))
+            fmt = lambda r: (("fell", "-", "-") if r.fell else
+                             (f"{r.settling_time:.2f}", f"{100 * r.overshoot:.0f} %", f"{math.degrees(r.final):.2f}"))
+            steps.append(f"| {phase} | {balancer} | {tilt:g} | {' | '.join(fmt(closed))} | {' | '.join(fmt(opened))} "
+                         f"| {SEED[phase]} | <= {TARGET[phase]} |")
+            axis = "xy"[experiment.axis]
+            for side in (0, 1):
+                cells = []
+                for closed_loop in (True, False):
+                    r = experiment.push(side=side, closed_loop=closed_loop)
+                    cells += ["fell", "-"] if r.fell else [f"{math.degrees(r.peak):.1f}", f"{r.recovery_time:.2f}"]
+                impulse = abs(experiment.impulses[side])
+                pushes.append(f"| {phase} | {balancer} | {'-+'[side]}{axis} | {impulse:.2f} | {' | '.join(cells)} |")
     return steps + [""] + pushes
 
 
