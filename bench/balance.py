@@ -2,13 +2,14 @@
 
     cd /work/main && .venv/bin/python bench/balance.py [--mocap ../shared/mocap]
 
-Table 1: the step-response experiment (`naomimic step-response`) per phase, closed and open loop, with
-the balancer as shipped (the held pose's MPC engages while the robot settles, and takes the response) and
-with the ankle strategy's PIDs alone (`--pids`, what `naomimic tune` tunes), against the seed's settling
-times (2.4 s double, 0.75 s single pitch, 2.7 s single roll); then the pushes the tuning also weighs (`StepExperiment.push`): a 0.1 s push on the torso, each way along the axis,
-that moves the capture point 80 % of the way to the support polygon's edge, closed and open loop. Then
-the same on `naomimic run`'s loop through NAOqi (50 Hz, the readings 60 ms late), with the gains tuned
-for the simulator's loop and with those tuned for this one.
+Table 1: the step-response experiment (`naomimic step-response`) per phase, closed and open loop, with the
+balancer as shipped (the held pose's MPC engages while the robot settles, and takes the response) and with the
+ankle strategy's PIDs alone (`--pids`, what `naomimic tune` tunes), against the seed's settling times (2.4 s
+double, 0.75 s single pitch, 2.7 s single roll); then the pushes the tuning also weighs
+(`StepExperiment.push`): a 0.1 s push on the torso, each way along the axis, that moves the capture point 80 %
+of the way to the support polygon's edge, closed and open loop. Then the same on `naomimic run`'s loop through
+NAOqi (50 Hz, the readings 60 ms late), with the gains tuned for the simulator's loop and with those tuned for
+this one.
 Table 2: every clip of ../shared/mocap (all formats naomimic reads) and the built-in motion in the
 simulator, balance on and off: falls, the GCoM margin, time in single support (person vs robot, and the
 robot's before the balancer released the swing foot), direction similarity and the realtime factor
@@ -65,8 +66,8 @@ def step_tables(tilt: float) -> list[str]:
     steps = ["| phase | balancer | tilt (deg) | settling closed (s) | overshoot closed | steady state closed (deg) "
              "| settling open (s) | overshoot open | steady state open (deg) | seed settling (s) | target (s) |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
-    pushes = ["| phase | balancer | push | impulse (N s) | closed: peak (deg) | closed: recovery (s) | open: peak (deg) "
-              "| open: recovery (s) |", "|---|---|---|---|---|---|---|---|"]
+    pushes = ["| phase | balancer | push | impulse (N s) | closed: peak (deg) | closed: recovery (s) "
+              "| open: peak (deg) | open: recovery (s) |", "|---|---|---|---|---|---|---|---|"]
     for phase in SEED:
         for held, balancer in BALANCERS.items():
             experiment = StepExperiment(phase, held=held)

@@ -246,7 +246,8 @@ def table() -> list[str]:
                   lambda r=r, limited=limited: lqr_ticks(experiment, model, gains[r], limited), IDEAL)
                  for r in COMMAND_WEIGHTS for limited in (False, True)]
         runs += [(mpc_name, "the true state", planned, lambda: mpc_ticks(mpc, experiment, "true"), IDEAL)]
-        runs += [(mpc_name, f"{readings}, {way}", planned, lambda state=state: mpc_ticks(mpc, experiment, state), sensors)
+        runs += [(mpc_name, f"{readings}, {way}", planned, lambda state=state: mpc_ticks(mpc, experiment, state),
+                  sensors)
                  for readings, sensors in READINGS.items()
                  for way, state in (("one-tick differences", "differences"), ("Kalman filter", "filtered"))
                  if sensors is NOISY or state == "differences"]

@@ -167,7 +167,8 @@ class AnkleStrategy:
     ``balancer.solve(solver, targets, floor, previous)`` -> the IK's q, ``balancer.correct(q, dt)`` -> command."""
 
     def __init__(self, robot: Robot, gains: BalanceGains | None = None, shift_margin: float = SHIFT_MARGIN,
-                 shift_time: float = SHIFT_TIME, attitude: Attitude | None = None, stance_mode: StanceMode | None = None):
+                 shift_time: float = SHIFT_TIME, attitude: Attitude | None = None,
+                 stance_mode: StanceMode | None = None):
         gains = gains or BalanceGains.of(robot)
         self.robot, self.gains, self.shift_margin, self.shift_time = robot, gains, shift_margin, shift_time
         self.weight = 0.0  # w: the reference's share of the stance sole centre
@@ -336,9 +337,9 @@ class AnkleStrategy:
             _damp(out, self._legs, loaded, self.damping[0], self.damping[1], self._gyro, R0, R1,
                   before == now and dt > 0, dt)
         if self.stance_mode is not None:
-            settled = ((self.phase == Phase.DOUBLE and self.weight == 0.0) or (self.phase == Phase.SINGLE
-                                                                               and self.weight == 1.0))
-            support = (-1 if self.phase == Phase.DOUBLE else self.stance) if settled else None
+            double = self.phase == Phase.DOUBLE
+            settled = (double or self.phase == Phase.SINGLE) and self.weight == (0.0 if double else 1.0)
+            support = (-1 if double else self.stance) if settled else None
             holdable = settled and self._rate < STILL and not self.disturbance.any()
             held = self.stance_mode(q, out, self._measurement, holdable, support, self.feedback)
             out = out if held is None else held

@@ -131,9 +131,10 @@ def simulate(skeleton: Skeleton, version: str = DEFAULT_VERSION, *, balance: boo
              ) -> SimulationResult:
     """Imitate ``skeleton`` with the simulated NAO; ``balance=False`` runs without the ankle strategy.
     ``smoothing`` defaults to `BALANCED_SMOOTHING` with balance and to the One Euro defaults without;
-    ``sensors``: what the controller's readings get wrong (exact by default); ``balancer``: one of
-    your own (a `naomimic.balance.Balancer`; default: `ankle_strategy` for ``loop`` and ``sensors``); ``loop``: the control loop's rate and latency (`LOOPS`; the readings as late as the larger
-    of its latency and the sensors', which stand for the same delay, a DCM cycle)."""
+    ``sensors``: what the controller's readings get wrong (exact by default); ``balancer``: one of your own (a
+    `naomimic.balance.Balancer`; default: `ankle_strategy` for ``loop`` and ``sensors``); ``loop``: the
+    control loop's rate and latency (`LOOPS`; the readings as late as the larger of its latency and the
+    sensors', which stand for the same delay, a DCM cycle)."""
     timing = LOOPS[loop]
     smoothing = smoothing or (BALANCED_SMOOTHING if balance else OneEuro())
     clip = resample(skeleton, timing.rate)
