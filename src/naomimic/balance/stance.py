@@ -11,8 +11,8 @@ the predictions X = Phi x0 + G U, solved by DAQP (a dual active-set solver for d
 the Hessian is factorised once, each tick updates the linear term and the bounds and starts from the last
 tick's active set. Where a QP has no solution (a push that the centre of pressure cannot stay inside the
 sole against) or its solve runs out of time (a robot's loop: half a tick), the last plan goes on, for up to
-`STALE` s: then the PIDs take over (with a sole's edge up, the contacts the model was linearised with are
-gone), and the mode engages again after the next hold.
+`STALE_ON_ONE` s on one leg and not at all on both feet: then the PIDs take over (with a sole's edge up, the
+contacts the model was linearised with are gone), and the mode engages again after the next hold.
 
 The mode engages once the pose has stayed within `BAND` of where it was for `HOLD` s, on both feet or on one
 (not while the weight shifts or a foot lands), with the robot still; the model is built then (~0.1 s, once
@@ -20,7 +20,7 @@ per hold), on a private simulator stood in the measured pose and settled for `SE
 The robot then holds the pose it had at the start (the person's motion within the band is not imitated),
 its legs moved by the plans, and its commands pass the safety layer as planned (tracked, not shaped). It
 hands back to the PIDs when a joint of the solved pose leaves the band, the support changes, or the QPs have
-had no solution for `STALE` s.
+had no solution for too long.
 """
 
 from __future__ import annotations
@@ -43,7 +43,11 @@ COMMAND_WEIGHT = 1.0  # R, /rad^2
 HOLD = 1.0  # s the pose must hold before the mode engages
 BAND = math.radians(1.0)  # rad: how far every joint of the solved pose may move and still count as held
 SETTLE = 0.5  # s the private simulator settles under the command before it is linearised
-STALE = 0.2  # s the last plan may go on while the QPs have no solution
+# s the last plan may go on while the QPs have no solution, on both feet and on one: on both, once a sole's edge
+# lifts, the filter (its model linearised with every contact) took the ankles' roll rates for 7-8 rad/s where
+# no joint moved faster than 2.4, and the forward push took 1.6 s to recover this way against 0.86 s handed back
+# at once; on one leg the last plan going on took the pushes back in 0.5-0.7 s against 1.0-1.3 s
+STALE_ON_BOTH_FEET, STALE_ON_ONE = 0.0, 0.2
 
 
 class MPC:
@@ -207,7 +211,8 @@ class StanceMode:
             fresh = self._mpc.plan(x, self._sent[1], self._sent[0])
             self._plan = list(fresh) if fresh is not None else self._plan[1:]
             self._stale = 0.0 if fresh is not None else self._stale + self.dt
-            if self._stale > STALE + 1e-9 or not self._plan:  # no solution for a while: the PIDs take over
+            stale = STALE_ON_BOTH_FEET if self._support < 0 else STALE_ON_ONE
+            if self._stale > stale + 1e-9 or not self._plan:  # no solution for too long: the PIDs take over
                 self._leave()
                 return None
             self._u, self._planned = self._plan[0], True
