@@ -15,7 +15,7 @@ sole against) or its solve runs out of time (a robot's loop: half a tick), the l
 contacts the model was linearised with are gone), and the mode engages again after the next hold.
 
 The mode engages once the pose has stayed within `BAND` of where it was for `HOLD` s, on both feet or on one
-(not while the weight shifts or a foot lands), with the robot still; the model is built then (~0.1 s, once
+(not while the weight shifts or a foot lands), with the robot still; the model is built then (~0.15 s, once
 per hold), on a private simulator stood in the measured pose and settled for `SETTLE` s under the command.
 The robot then holds the pose it had at the start (the person's motion within the band is not imitated),
 its legs moved by the plans, and its commands pass the safety layer as planned (tracked, not shaped). It
