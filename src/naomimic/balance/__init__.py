@@ -3,7 +3,8 @@
 `Retargeter` (pipeline) calls a balancer three times a tick, around the IK: ``plan`` reads the robot's
 measurement and the person's support, ``solve`` runs the IK with the planted feet on the floor and the
 weight where the balancer wants it, ``correct`` adds the feedback to the solved pose. The closed loops
-(`sim.loop`, `outputs.robot_loop`) and the viewer read back ``phase``, ``weight`` and ``status``.
+(`sim.loop`, `outputs.robot_loop`) and the viewer read back ``phase``, ``weight`` and ``status``, the
+pipeline ``planned`` (a command the balancer planned within the limits, which the safety layer tracks).
 Another strategy (a hip strategy, a step) replaces the ankle strategy by implementing `Balancer`; on a
 real robot `naomimic run --balance naoqi` hands balance to NAOqi's whole-body balancer instead, with no
 balancer here.
