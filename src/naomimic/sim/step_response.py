@@ -271,6 +271,7 @@ class StepExperiment:
 
 def step_response(phase: str = "double", tilt_deg: float = 4.0, *, closed_loop: bool = True,
                   version: str = DEFAULT_VERSION, gains: BalanceGains | None = None,
-                  loop: str = "simulator", held: bool = False) -> StepResponse:
-    """Run the experiment once for ``phase`` ("double", "single-pitch", "single-roll") on ``loop``."""
+                  loop: str = "simulator", held: bool = True) -> StepResponse:
+    """Run the experiment once for ``phase`` ("double", "single-pitch", "single-roll") on ``loop``, with the
+    balancer as shipped (as `naomimic step-response` does) or, ``held=False``, the PIDs alone."""
     return StepExperiment(phase, version, loop=loop, held=held).run(gains, tilt_deg, closed_loop)
