@@ -23,7 +23,7 @@ axis), so that every row is measured alike. Per phase:
     (`linear.MARGIN` of its half-size from the edges); a model without it plans torques that lift a sole's
     toes in 70 ms (the floor cannot pull). Here its commands go to the servos as planned, from the tilted
     start (the balancer's own stance mode is measured by bench/balance.py). It plans from the true state,
-    or from the state estimated from the robot's readings: by the `Estimator` (encoders, IMU orientation
+    or from the state estimated from the robot's readings: by the `DifferenceEstimator` (encoders, IMU orientation
     and gyro; velocities by one tick's difference) or by the `Kalman` filter on the model.
 The ankle strategy and the MPC also run on a NAO's readings (`sim.sensors.NOISY`, `--sensors noisy`:
 noise on the IMU, the encoders' steps, a tick late), the others on exact ones.
@@ -49,7 +49,7 @@ import scipy.sparse as sparse
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from naomimic.balance.linear import Estimator, Kalman, LinearModel  # noqa: E402
+from naomimic.balance.linear import DifferenceEstimator, Kalman, LinearModel  # noqa: E402
 from naomimic.balance.stance import HORIZON, MPC  # noqa: E402
 from naomimic.pipeline import Retargeter  # noqa: E402
 from naomimic.safety import MAX_ACCELERATION, SafetyLayer  # noqa: E402
@@ -156,13 +156,13 @@ def lqr_ticks(experiment: StepExperiment, model: Model, K: np.ndarray, limited: 
 
 def mpc_ticks(mpc: MPC, experiment: StepExperiment, state: str) -> Callable[[], None]:
     """Ticks from the tilted start, re-planned each tick from the ``state`` "true" (the simulator's),
-    "differences" (the `Estimator`'s) or "filtered" (the `Kalman` filter's, for the simulation's sensor
+    "differences" (the `DifferenceEstimator`'s) or "filtered" (the `Kalman` filter's, for the simulation's sensor
     model); where a QP has no solution, the last plan goes on."""
     model = mpc.model
     experiment.tilted(tilt_deg=TILT)
     measurement = experiment.m
     last = model.sim.command[model.legs] - model.command[model.legs]  # held: before = last
-    estimate = {"true": lambda _: model.state(), "differences": Estimator(model),
+    estimate = {"true": lambda _: model.state(), "differences": DifferenceEstimator(model),
                 "filtered": Kalman(model, model.sim.sensors.model, last)}[state]
     sent = [last, last]
     plan: list[np.ndarray] = []

@@ -4,7 +4,7 @@ settles, and that its commands pass the safety layer as planned and within every
 import numpy as np
 import pytest
 
-from naomimic.balance.linear import LEGS, Estimator, Kalman, LinearModel
+from naomimic.balance.linear import LEGS, DifferenceEstimator, Kalman, LinearModel
 from naomimic.pipeline import Retargeter
 from naomimic.robot.description import load_robot
 from naomimic.robot.limits import within_limits
@@ -36,7 +36,7 @@ def test_the_linear_model_predicts_the_simulator_over_a_tick(settled):
     simulator's (read by the estimator from exact readings) to within 0.05 rad/s and 1 mm of GCoM."""
     sim, model = settled
     saved = sim.save()
-    estimator = Estimator(model)
+    estimator = DifferenceEstimator(model)
     estimator(sim.measure())
     u = np.zeros(len(LEGS))
     u[[LEGS.index("LAnklePitch"), LEGS.index("RAnklePitch")]] = 0.02
@@ -56,7 +56,7 @@ def test_the_filter_follows_exact_readings(settled):
     """With exact readings the Kalman filter's state is the estimator's, to 1e-4 (positions) at rest."""
     sim, model = settled
     kalman = Kalman(model, IDEAL, np.zeros(len(LEGS)))
-    estimate = Estimator(model)
+    estimate = DifferenceEstimator(model)
     saved = sim.save()
     for _ in range(20):
         m = sim.step(model.command, DT)

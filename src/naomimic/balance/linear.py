@@ -11,10 +11,10 @@ the GCoM's offset from the support's centre, G x (m, the stance sole's frame), a
 p = p0 + G x + D (x' - x), from p = c + (-dL_y/dt, dL_x/dt) / (m g) with c the CoM and L the angular
 momentum about the support's centre on the floor; the floor cannot pull, so p must stay in the sole.
 
-`Estimator`: x from one reading (the joints from the encoders, the torso's orientation from the IMU, the
+`DifferenceEstimator`: x from one reading (the joints from the encoders, the torso's orientation from the IMU, the
 base placed so that the support's soles stay where they settled, velocities by one tick's difference, the
 torso's rotation rate from the gyro). `Kalman`: a steady-state Kalman filter on the model that measures
-what the `Estimator` makes of a reading and the gyro, with the noise of the robot's `SensorModel`, and
+what the `DifferenceEstimator` makes of a reading and the gyro, with the noise of the robot's `SensorModel`, and
 predicts a late reading through the commands sent since.
 """
 
@@ -115,7 +115,7 @@ class LinearModel:
         return Q, R, scipy.linalg.solve_discrete_are(self.A, self.B, Q, R)
 
 
-class Estimator:
+class DifferenceEstimator:
     """x from what a NAO measures (module docstring)."""
 
     def __init__(self, model: LinearModel):
@@ -150,7 +150,7 @@ class Estimator:
 
 class Kalman:
     """x from readings that are noisy and ``sensors.latency`` ticks late: a steady-state Kalman filter on the
-    model. It measures y = C x + v, what the `Estimator` makes of a reading (the torso's height and
+    model. It measures y = C x + v, what the `DifferenceEstimator` makes of a reading (the torso's height and
     orientation, the joints) and the gyro's rate, with v's standard deviations the sensor model's
     (orientation; the height through a 0.3 m lever on it; the encoders' step / sqrt 12; gyro), and the
     model's own error taken as white noise of `PROCESS_NOISE` per tick on the positions and on the
@@ -158,7 +158,7 @@ class Kalman:
     through the commands sent since (x' = A x + B u): ``sent(u)`` after each."""
 
     def __init__(self, model: LinearModel, sensors: SensorModel, held: np.ndarray):
-        self.model, self.estimator = model, Estimator(model)
+        self.model, self.estimator = model, DifferenceEstimator(model)
         A, n = model.A, model.A.shape[0]
         self.positions = positions = model.sim.model.nv - 2  # the torso's height and rotation, the joints
         C = np.zeros((positions + 3, n))

@@ -10,9 +10,9 @@ weights) over the horizon, the LQR's cost-to-go x'Px after it, condensed to a QP
 the predictions X = Phi x0 + G U, solved by DAQP (a dual active-set solver for dense QPs) in one workspace:
 the Hessian is factorised once, each tick updates the linear term and the bounds and starts from the last
 tick's active set. Where a QP has no solution (a push that the centre of pressure cannot stay inside the
-sole against) or its solve runs out of time (a robot's loop: half a tick), the last plan goes on, for up to
-`STALE_ON_ONE` s on one leg and not at all on both feet: then the PIDs take over (with a sole's edge up, the
-contacts the model was linearised with are gone), and the mode engages again after the next hold.
+sole against), the last plan goes on, for up to `STALE_ON_ONE` s on one leg and not at all on
+both feet: then the PIDs take over (with a sole's edge up, the contacts the model was linearised with are
+gone), and the mode engages again after the next hold.
 
 The mode engages once the pose has stayed within `BAND` of where it was for `HOLD` s, on both feet or on one
 (not while the weight shifts or a foot lands), with the robot still; the model is built then (~0.15 s, once
@@ -164,11 +164,11 @@ class StanceMode:
     """The held pose's MPC (module docstring), for the ankle strategy: ``mode(q, command, measurement,
     holdable, support, feedback)`` each tick -> the command to send instead, or None (the PIDs' stands).
     The loop's ``rate`` (Hz) and the robot's ``sensors`` set the model's tick and the filter's noise and
-    latency; ``time_limit`` (s) stops each solve (a robot's loop: half its tick; None in a simulation, whose
-    results would otherwise depend on the machine's speed)."""
+    latency. Its solves have no time limit: a simulation's results would otherwise depend on the machine's
+    speed (a robot's loop would stop them at half a tick, `MPC`'s ``time_limit``)."""
 
-    def __init__(self, version: str, rate: float, sensors: SensorModel, time_limit: float | None = None):
-        self.version, self.dt, self.sensors, self.time_limit = version, 1.0 / rate, sensors, time_limit
+    def __init__(self, version: str, rate: float, sensors: SensorModel):
+        self.version, self.dt, self.sensors = version, 1.0 / rate, sensors
         self.private: Simulation | None = None  # built at the first engagement
         self.engaged_at: list[float] = []  # the measurement times at which it engaged
         self._mpc: MPC | None = None
@@ -232,7 +232,7 @@ class StanceMode:
         self.private.reset(measurement.q)
         self.private.step(command, SETTLE)
         model = LinearModel(self.private, self.dt, support)
-        self._mpc = MPC(model, time_limit=self.time_limit)
+        self._mpc = MPC(model)
         held = np.zeros(len(LEGS))
         self._filter = Kalman(model, self.sensors, held)
         self._entry, self._entry_pose, self._support = command.copy(), q.copy(), support
