@@ -69,11 +69,13 @@ def test_the_filter_follows_exact_readings(settled):
 
 @pytest.fixture(scope="module")
 def held_then_waving():
-    """3 s standing still, then the built-in wave: per tick, whether the command was the MPC's plan."""
+    """3 s standing still, then the built-in wave: per tick, whether the command was the MPC's plan, as the
+    balancer's status reports it."""
     motion = builtin_motion(segments=("stand", "stand", "wave"))
     balancer = ankle_strategy(ROBOT)
     planned = []
     result = simulate(motion, balancer=balancer, on_tick=lambda sim, status: planned.append(balancer.planned))
+    assert [status.planned for status in result.status] == planned
     return result, balancer, np.array(planned)
 
 

@@ -160,6 +160,7 @@ class BalanceStatus:
     capture: np.ndarray  # (2,) the capture point's tilt: the PIDs' input
     correction: np.ndarray  # (2,) ankle pitch b, roll a
     terms: np.ndarray  # (2, 3) the feedback's P, I and D terms per axis (rad, the corrections' signs)
+    planned: bool  # the legs followed the held pose's MPC: the PIDs' correction and terms were not sent
 
 
 class AnkleStrategy:
@@ -346,7 +347,7 @@ class AnkleStrategy:
         gcom, reference, polygon, inside = self._report
         self.status = BalanceStatus(self.phase, self.stance, gcom, reference, polygon, inside, self._theta,
                                     self._capture, np.array([b, a]),
-                                    np.array([[-t for t in self.pitch.terms], self.roll.terms]))
+                                    np.array([[-t for t in self.pitch.terms], self.roll.terms]), self.planned)
         return out
 
 

@@ -99,7 +99,8 @@ class Tick:
         parts = []
         if self.status is not None:
             stance = {0: ", left stance", 1: ", right stance"}.get(self.status.stance, "")
-            parts.append(f"balance {self.status.phase.name}{stance}")
+            held = ", held pose's MPC" if self.status.planned else ""
+            parts.append(f"balance {self.status.phase.name}{stance}{held}")
         if self.person is not None:
             parts.append(f"person {Support(self.person).name.lower()}")
         feet = [name for name, down in zip(("left", "right"), self.feet) if down]

@@ -92,7 +92,8 @@ def plot_gcom(path: Path, recording: Recording) -> Path:
 
 def plot_pid(path: Path, result: SimulationResult) -> Path:
     """Per axis, the balance PID's input (the capture point's tilt), the CoM's tilt theta, the output (the
-    ankle correction) and its P, I and D terms."""
+    ankle correction) and its P, I and D terms; shaded where the held pose's MPC drove the legs instead (the
+    PIDs' output was then not sent)."""
     ticks = [(t, s) for t, s in zip(result.times, result.status) if s is not None]
     fig = Figure(figsize=(12, 5), layout="constrained")
     axes = fig.subplots(2, 1, sharex=True)
@@ -102,12 +103,16 @@ def plot_pid(path: Path, result: SimulationResult) -> Path:
     t = np.array([time for time, _ in ticks])
     theta, capture, correction, terms = (np.degrees([getattr(s, field) for _, s in ticks])
                                          for field in ("theta", "capture", "correction", "terms"))
+    planned = np.array([s.planned for _, s in ticks])
     for axis, (ax, name, out) in enumerate(zip(axes, ("pitch (x)", "roll (y)"), ("ankle pitch b", "ankle roll a"))):
         ax.plot(t, capture[:, axis], label="capture point tilt (input)", color="tab:blue")
         ax.plot(t, theta[:, axis], label="CoM tilt theta", color="tab:blue", lw=0.8, ls="--")
         ax.plot(t, correction[:, axis], label=f"{out} (output)", color="tab:orange")
         for j, term in enumerate("PID"):
             ax.plot(t, terms[:, axis, j], lw=0.8, label=term)
+        if planned.any():
+            ax.fill_between(t, 0, 1, where=planned, transform=ax.get_xaxis_transform(), step="post",
+                            color="tab:gray", alpha=0.2, lw=0, label="held pose's MPC (PIDs not sent)")
         ax.set(ylabel="deg", title=f"balance PID, {name}")
         ax.legend(fontsize=8, ncol=5)
         ax.grid(alpha=0.3)
