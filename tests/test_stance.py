@@ -1,8 +1,12 @@
 """The held pose's MPC: the linear model against the simulator, when it engages and hands back, what it
 settles, and that its commands pass the safety layer as planned and within every limit."""
 
+import dataclasses
+import math
+
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from naomimic.balance.linear import LEGS, DifferenceEstimator, Kalman, LinearModel
 from naomimic.pipeline import Retargeter
@@ -10,7 +14,7 @@ from naomimic.robot.description import load_robot
 from naomimic.robot.limits import within_limits
 from naomimic.safety import MAX_ACCELERATION, SPEED_FRACTION
 from naomimic.sim.loop import CONTROL_RATE, ankle_strategy, simulate, start
-from naomimic.sim.sensors import IDEAL
+from naomimic.sim.sensors import IDEAL, NOISY
 from naomimic.sim.simulation import Simulation
 from naomimic.sim.step_response import StepExperiment
 from naomimic.sources.builtin import builtin_motion
@@ -112,3 +116,20 @@ def test_the_mpc_settles_a_tilt_sooner_than_the_pids_and_takes_the_pushes(phase)
         pushed, against = held.push(side=side), pids.push(side=side)
         assert not pushed.fell
         assert pushed.peak < (1.1 if phase == "double" else 1.0) * against.peak
+
+
+def test_the_filter_takes_the_torso_tilt_from_the_legs_not_the_imu_alone(settled):
+    """The robot at rest, its IMU off by 0.5 deg in roll (a NAO's orientation noise), its encoders still: the
+    soles stay on the floor (the model's contacts, and the filter's flat-sole measurement), so the filter's
+    torso tilts by less than a tenth of the IMU's error, and the GCoM by < 0.3 mm (the IMU's tilt alone would
+    move it ~3 mm)."""
+    sim, model = settled
+    kalman = Kalman(model, NOISY, np.zeros(len(LEGS)))
+    m = sim.measure()
+    error = math.radians(0.5)
+    tilted = dataclasses.replace(m, torso=m.torso @ Rotation.from_rotvec([error, 0.0, 0.0]).as_matrix())
+    for _ in range(100):
+        x = kalman(tilted)
+        kalman.sent(np.zeros(len(LEGS)))
+    assert abs(x[1]) < 0.1 * error  # the positions: the torso's height, its rotation (x, y, z), the joints
+    assert np.abs(model.gcom @ x).max() < 3e-4

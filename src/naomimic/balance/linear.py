@@ -15,7 +15,7 @@ momentum about the support's centre on the floor; the floor cannot pull, so p mu
 base placed so that the support's soles stay where they settled, velocities by one tick's difference, the
 torso's rotation rate from the gyro). `Kalman`: a steady-state Kalman filter on the model that measures
 what the `DifferenceEstimator` makes of a reading and the gyro, with the noise of the robot's `SensorModel`, and
-predicts a late reading through the commands sent since.
+the support's soles flat where they settled; it predicts a late reading through the commands sent since.
 """
 
 from __future__ import annotations
@@ -39,13 +39,17 @@ MARGIN = 0.1  # of the support rectangle's half-size, kept between the centre of
 # every joint (/(rad/s)^2), the joints' positions (/rad^2); R /rad^2 on the commands' offset
 POSITION_WEIGHT, VELOCITY_WEIGHT, RATE_WEIGHT, JOINT_WEIGHT = 7e4, 100.0, 1.0, 1e-3
 PROCESS_NOISE = (1e-4, 1e-3)  # the filter's model error per tick: positions (rad, m), velocities (/s)
+# rad: how flat the filter takes the support's soles to lie where they settled (in a held pose the simulator's
+# move by ~0.01 deg); the legs' encoders then carry the torso's orientation, which a NAO's IMU gives to ~0.5 deg
+FLAT = 1e-3
 
 
 class LinearModel:
     """The linear model (module docstring) about ``sim`` as it is now (settled, at rest), over ticks of
     ``dt`` s, on the ``stance`` sole (0 left, 1 right) or both (-1): ``A``, ``B``, the GCoM's rows
     ``gcom``, the centre of pressure's ``cop0`` + ``gcom`` x + ``cop_rate`` (x' - x), to be kept within
-    [``lower``, ``upper``] (m, the support rectangle in the left or stance sole's frame)."""
+    [``lower``, ``upper``] (m, the support rectangle in the left or stance sole's frame), and the soles' tilts
+    ``tilt`` x (rad, about the world's x and y)."""
 
     def __init__(self, sim: Simulation, dt: float, stance: int = -1):
         m, d = sim.model, sim.data
@@ -82,12 +86,14 @@ class LinearModel:
         centre, half = (lower + upper) / 2, (upper - lower) / 2
         self.lower, self.upper = -(1.0 - MARGIN) * half, (1.0 - MARGIN) * half
         origin = np.append(frame @ centre, d.site_xpos[m.site(axes).id][2])
-        com, sole = np.zeros((3, nv)), np.zeros((3, nv))
+        com, sole, tilts = np.zeros((3, nv)), np.zeros((3, nv)), []
         mujoco.mj_jacSubtreeCom(m, d, com, m.body("torso").id)
         for name in self.soles:
-            J = np.zeros((3, nv))
-            mujoco.mj_jacSite(m, d, J, None, m.site(name).id)
+            J, Jr = np.zeros((3, nv)), np.zeros((3, nv))
+            mujoco.mj_jacSite(m, d, J, Jr, m.site(name).id)
             sole += J / len(self.soles)
+            tilts.append(Jr[:2, 2:])
+        self.tilt = np.vstack(tilts)  # (2 per sole, nv - 2): the soles' rotations about x, y from the positions
         momentum, jp, jr = np.zeros((3, nv)), np.zeros((3, nv)), np.zeros((3, nv))
         for body in range(1, m.nbody):  # L_O = sum m_i (r_i - O) x v_i + I_i w_i
             mujoco.mj_jacBodyCom(m, d, jp, jr, body)
@@ -153,7 +159,9 @@ class Kalman:
     model. It measures y = C x + v, what the `DifferenceEstimator` makes of a reading (the torso's height and
     orientation, the joints) and the gyro's rate, with v's standard deviations the sensor model's
     (orientation; the height through a 0.3 m lever on it; the encoders' step / sqrt 12; gyro), and the
-    model's own error taken as white noise of `PROCESS_NOISE` per tick on the positions and on the
+    support's soles' tilts (``model.tilt`` x, measured 0 within `FLAT`: without it, on a NAO's readings, 8 of
+    the step experiment's 360 responses and pushes over 40 noise seeds fell, none with it), and the model's
+    own error taken as white noise of `PROCESS_NOISE` per tick on the positions and on the
     velocities. Each reading corrects the estimate of the state it measured, which is then predicted
     through the commands sent since (x' = A x + B u): ``sent(u)`` after each."""
 
@@ -161,13 +169,15 @@ class Kalman:
         self.model, self.estimator = model, DifferenceEstimator(model)
         A, n = model.A, model.A.shape[0]
         self.positions = positions = model.sim.model.nv - 2  # the torso's height and rotation, the joints
-        C = np.zeros((positions + 3, n))
+        flat = len(model.tilt)
+        C = np.zeros((positions + 3 + flat, n))
         C[:positions, :positions] = np.eye(positions)
-        C[positions:, positions + 3:positions + 6] = np.eye(3)  # the gyro: the torso's rate
+        C[positions:positions + 3, positions + 3:positions + 6] = np.eye(3)  # the gyro: the torso's rate
+        C[positions + 3:, :positions] = model.tilt  # the soles flat where they settled
         floor = 1e-6  # of each deviation: exact readings would make the gain singular
         deviation = np.r_[0.3 * sensors.orientation_noise, np.full(3, sensors.orientation_noise),
                           np.full(positions - 4, sensors.encoder_resolution / math.sqrt(12.0)),
-                          np.full(3, sensors.gyro_noise)]
+                          np.full(3, sensors.gyro_noise), np.full(flat, FLAT)]
         noise = np.diag(np.maximum(deviation, floor) ** 2)
         process = np.diag(np.r_[np.full(positions, PROCESS_NOISE[0]), np.full(n - positions, PROCESS_NOISE[1])] ** 2)
         P = scipy.linalg.solve_discrete_are(A.T, C.T, process, noise)
@@ -179,7 +189,7 @@ class Kalman:
     def __call__(self, measurement: Measurement) -> np.ndarray:
         """x now, from one `Measurement` (of the state ``latency`` ticks ago)."""
         z = self.estimator(measurement)
-        y = np.r_[z[:self.positions], z[self.positions + 3:self.positions + 6]]
+        y = np.r_[z[:self.positions], z[self.positions + 3:self.positions + 6], np.zeros(len(self.model.tilt))]
         if self.prior is None:  # the first reading: the robot is held still
             self.prior = np.r_[z[:self.positions], np.zeros(len(z) - self.positions)]
         self.posterior = self.prior + self.gain @ (y - self.C @ self.prior)
