@@ -6,7 +6,10 @@ on which nothing depends, left out), u the 11 leg servos' commands' offset from 
 (RHipYawPitch follows LHipYawPitch: one motor). Per physics step `mujoco.mjd_transitionFD` gives (a, b);
 the command held over the tick's s steps gives A = a^s, B = sum a^i b. The joints' friction loss is left out
 of the linearisation: linearised at rest it acts as a stiff damper, and the model then misses the first
-tick's joint velocities by ~0.01 rad/s and the fifth's by ~0.14 (docs/balance-experiments.md). Rows of it:
+tick's joint velocities by ~0.01 rad/s and the fifth's by ~0.14 (docs/balance-experiments.md). The filter
+predicts with it instead (`LinearModel.friction`): a servo's command offset of -f / kp (rad) pulls its joint
+as its friction loss f (N m) does, and the friction loss opposes the motion, so x' = A x + B (u + w(x)),
+w = -(f / kp) tanh(v / `FRICTION_SPEED`) for the leg joints' rates v. Rows of it:
 the GCoM's offset from the support's centre, G x (m, the stance sole's frame), and the centre of pressure
 p = p0 + G x + D (x' - x), from p = c + (-dL_y/dt, dL_x/dt) / (m g) with c the CoM and L the angular
 momentum about the support's centre on the floor; the floor cannot pull, so p must stay in the sole.
@@ -42,6 +45,10 @@ PROCESS_NOISE = (1e-4, 1e-3)  # the filter's model error per tick: positions (ra
 # rad: how flat the filter takes the support's soles to lie where they settled (in a held pose the simulator's
 # move by ~0.01 deg); the legs' encoders then carry the torso's orientation, which a NAO's IMU gives to ~0.5 deg
 FLAT = 1e-3
+# rad/s: the leg joints' rate at which the filter's friction loss reaches 76 % of its full torque (tanh 1). On a NAO's
+# readings, of the step experiment's responses and pushes: at 0.01 and 0.05, 1 and 4 of 180 fell (20 noise seeds,
+# every joint's friction); at 0.1, 1 of 360 (40 seeds; a release, tipped while the experiment froze the command)
+FRICTION_SPEED = 0.1
 
 
 class LinearModel:
@@ -67,12 +74,22 @@ class LinearModel:
         mujoco.mjd_transitionFD(m, d, 1e-6, True, a, b, None, None)
         m.opt.disableflags = flags
         sim.load(saved)
-        b = b[:, [m.actuator(n).id for n in LEGS]]
+        actuators = [m.actuator(n).id for n in LEGS]
+        b = b[:, actuators]
         keep = np.ix_(self.keep, self.keep)
         self.A = np.linalg.matrix_power(a, steps)[keep]
         self.B = (sum(np.linalg.matrix_power(a, i) for i in range(steps)) @ b)[self.keep]
+        dofs = m.jnt_dofadr[[m.joint(n).id for n in LEGS]]
+        self.rates = nv - 2 + dofs  # the leg joints' rates in x
+        kp = m.actuator_gainprm[actuators, 0] * m.actuator_gear[actuators, 0]  # N m / rad of command
+        self._friction_offset = m.dof_frictionloss[dofs] / kp  # rad
         self.soles = ("LSole", "RSole") if stance < 0 else ("LR"[stance] + "Sole",)
         self._support()
+
+    def friction(self, x: np.ndarray) -> np.ndarray:
+        """w(x) (rad, per leg servo): the command offset that pulls each leg joint as its friction loss does at
+        the state x (module docstring)."""
+        return -self._friction_offset * np.tanh(x[self.rates] / FRICTION_SPEED)
 
     def _support(self) -> None:
         """The GCoM's and the centre of pressure's rows, and the support rectangle, at the settled state."""
@@ -163,7 +180,8 @@ class Kalman:
     the step experiment's 360 responses and pushes over 40 noise seeds fell, none with it), and the model's
     own error taken as white noise of `PROCESS_NOISE` per tick on the positions and on the
     velocities. Each reading corrects the estimate of the state it measured, which is then predicted
-    through the commands sent since (x' = A x + B u): ``sent(u)`` after each."""
+    through the commands sent since and the joints' friction (x' = A x + B (u + w(x)), `LinearModel.friction`):
+    ``sent(u)`` after each."""
 
     def __init__(self, model: LinearModel, sensors: SensorModel, held: np.ndarray):
         self.model, self.estimator = model, DifferenceEstimator(model)
@@ -195,10 +213,13 @@ class Kalman:
         self.posterior = self.prior + self.gain @ (y - self.C @ self.prior)
         x = self.posterior
         for u in self.since:
-            x = self.model.A @ x + self.model.B @ u
+            x = self._predict(x, u)
         return x
+
+    def _predict(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        return self.model.A @ x + self.model.B @ (u + self.model.friction(x))
 
     def sent(self, u: np.ndarray) -> None:
         """The command sent this tick: the prior of the next reading's state moves on by the oldest one."""
         self.since.append(u)
-        self.prior = self.model.A @ self.posterior + self.model.B @ self.since.popleft()
+        self.prior = self._predict(self.posterior, self.since.popleft())
