@@ -119,7 +119,8 @@ def test_an_unknown_offscreen_renderer_exits_2_with_one_line_naming_it(tmp_path)
     ["retarget", "--builtin", "--rate", "inf"], ["retarget", "--builtin", "--rate", "1e9"],
     ["view", "--builtin", "--port", "99999"], ["tune", "--evaluations", "0"],
     ["run", "--source", "builtin", "--robot", "tcp://127.0.0.1:1", "--connect-timeout", "-1"],
-    ["step-response", "--tilt-deg", "20"], ["simulate", "--builtin", "--no-such-option"]])
+    ["step-response", "--tilt-deg", "20"], ["step-response", "--sensors", "perfect"],
+    ["simulate", "--builtin", "--no-such-option"]])
 def test_a_bad_option_exits_2_with_one_line_naming_it(args):
     run = naomimic(*args)
     lines = run.stderr.strip().splitlines()

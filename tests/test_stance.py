@@ -133,3 +133,12 @@ def test_the_filter_takes_the_torso_tilt_from_the_legs_not_the_imu_alone(settled
         kalman.sent(np.zeros(len(LEGS)))
     assert abs(x[1]) < 0.1 * error  # the positions: the torso's height, its rotation (x, y, z), the joints
     assert np.abs(model.gcom @ x).max() < 3e-4
+
+
+@pytest.mark.parametrize("seed", [18, 21])
+def test_on_a_naos_readings_the_mpc_takes_a_push_on_one_leg(seed):
+    """The one-leg roll push towards +y, the balancer as shipped, on a NAO's noisy readings: the robot stands.
+    These are two of the noise seeds on which the filter, before it measured the soles flat and predicted
+    with the joints' friction, fell (docs/balance-experiments.md)."""
+    experiment = StepExperiment("single-roll", held=True, sensors=dataclasses.replace(NOISY, seed=seed))
+    assert not experiment.push(side=1).fell

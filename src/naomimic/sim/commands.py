@@ -83,9 +83,11 @@ def _plot(path: Path, responses, pushes=()) -> None:
 
 
 def cmd_step_response(args: argparse.Namespace) -> int:
+    from .sensors import MODELS
     from .step_response import StepExperiment
 
-    experiment = StepExperiment(args.phase, args.robot, loop=args.loop, held=not args.pids)
+    experiment = StepExperiment(args.phase, args.robot, loop=args.loop, held=not args.pids,
+                                sensors=MODELS[args.sensors])
     responses = [experiment.run(tilt_deg=args.tilt_deg, closed_loop=closed) for closed in (True, False)]
     pushes = [experiment.push(side=side) for side in (0, 1)] if args.push else []
     summary = [r.summary() for r in responses + pushes]
@@ -133,15 +135,18 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+SENSORS = dict(choices=("ideal", "noisy"), default="ideal",
+               help="the controller's readings: exact (default), or with a NAO's encoder resolution, IMU and FSR"
+                    " noise and a tick of latency (naomimic/sim/sensors.py)")
+
+
 def register(sub, parents: dict) -> None:
     from ..viewer.cli import add_view_report_args
 
     s = sub.add_parser("simulate", parents=[parents["robot"], parents["source"]],
                        help="imitate a motion with NAO in the MuJoCo simulator")
     s.add_argument("--no-balance", action="store_true", help="run without the ankle strategy")
-    s.add_argument("--sensors", choices=("ideal", "noisy"), default="ideal",
-                   help="the controller's readings: exact (default), or with a NAO's encoder resolution, IMU and FSR"
-                        " noise and a tick of latency (naomimic/sim/sensors.py)")
+    s.add_argument("--sensors", **SENSORS)
     s.add_argument("--loop", choices=LOOP_NAMES, default="simulator", help=LOOP_HELP + ", with its gains")
     add_output(s, "--json", help="write the summary to OUT.json")
     add_output(s, "--video", help="write an MP4 of the robot beside the person to OUT.mp4")
@@ -157,6 +162,7 @@ def register(sub, parents: dict) -> None:
                    help="also push the torso each way (the tuning's push: the capture point 80 %% of the way to the"
                         " support polygon's edge), feedback on")
     r.add_argument("--loop", choices=LOOP_NAMES, default="simulator", help=LOOP_HELP)
+    r.add_argument("--sensors", **SENSORS)
     r.add_argument("--pids", action="store_true",
                    help="the ankle strategy's PIDs alone (what `tune` tunes), without the held pose's MPC")
     add_output(r, "--json", help="write the results to OUT.json")

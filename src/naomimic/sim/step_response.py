@@ -18,7 +18,8 @@ robot can take without a step only if the feedback is stiff enough. Reported:
 the peak excursion of theta from its final value and the recovery time, the last time it lies more
 than `RECOVERY_BAND` of that peak away.
 Both run on one of two control loops (`LOOPS`): the simulator's own, or `naomimic run`'s through
-NAOqi, slower and with later readings.
+NAOqi, slower and with later readings; and on exact readings or a NAO's (`sensors`). theta is the
+balancer's own estimate: on a NAO's readings its noise alone exceeds a 2 % band of a 4 deg tilt (0.08 deg).
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from __future__ import annotations
 import copy
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.spatial import ConvexHull
@@ -36,7 +37,7 @@ from ..pipeline import Retargeter
 from ..robot.description import DEFAULT_VERSION, GRAVITY
 from ..sources.builtin import builtin_motion, timeline
 from .loop import LOOPS, ankle_strategy, start
-from .sensors import SensorModel
+from .sensors import IDEAL, SensorModel
 from .simulation import Simulation
 
 PHASES = {"double": (Phase.DOUBLE, 0), "double-roll": (Phase.DOUBLE, 1), "single-pitch": (Phase.SINGLE, 0),
@@ -153,15 +154,17 @@ class StepExperiment:
     one state: each set of gains settles on its own (its PIDs' integrals are its own), from the same
     start, and the last one's snapshot is kept for the responses that follow. ``held``: the balancer as
     shipped (`loop.ankle_strategy`: on the simulator's loop, the held pose's MPC engages while it settles
-    and takes the responses); else the PIDs alone (what `naomimic tune` tunes)."""
+    and takes the responses); else the PIDs alone (what `naomimic tune` tunes). ``sensors``: the controller's
+    readings, as late as the larger of their latency and the loop's."""
 
     def __init__(self, phase: str = "double", version: str = DEFAULT_VERSION, settle: float = 4.0,
-                 loop: str = "simulator", gains: BalanceGains | None = None, held: bool = False):
+                 loop: str = "simulator", gains: BalanceGains | None = None, held: bool = False,
+                 sensors: SensorModel = IDEAL):
         self.phase, self.version, self.settle, self.loop, self.held = phase, version, settle, loop, held
         self.wanted, self.axis = PHASES[phase]
         self.rate = LOOPS[loop].rate
         self.frame = _stance_pose(phase)
-        self.sim = Simulation(version, SensorModel(latency=LOOPS[loop].latency))
+        self.sim = Simulation(version, replace(sensors, latency=max(sensors.latency, LOOPS[loop].latency)))
         # `run`'s and `push`'s default: the gains given, else those tuned for the loop
         self.gains = gains or BalanceGains.of(self.sim.robot, loop)
         self._size_pushes()
@@ -171,9 +174,10 @@ class StepExperiment:
         """``direction`` (world, the tested axis) and ``impulses`` (N s, towards - then +), from the robot
         as it starts, so that they are the same for every set of gains: the reach from the phase's
         reference (the stance sole's centre on one leg, the left one) to the edge of its support polygon,
-        and the CoM's height above the soles."""
+        and the CoM's height above the soles (read exactly: the push is the experiment's, not the robot's)."""
         balancer = AnkleStrategy(self.sim.robot)
-        m = start(self.sim, Retargeter(self.version, balancer=balancer), self.frame)
+        start(self.sim, Retargeter(self.version, balancer=balancer), self.frame)
+        m = self.sim.measure()
         state = balancer.estimate(m.q, m.torso, m.fsr)
         if self.wanted == Phase.SINGLE:
             polygon, reference = state.corners[0], state.centres[0]
@@ -271,7 +275,8 @@ class StepExperiment:
 
 def step_response(phase: str = "double", tilt_deg: float = 4.0, *, closed_loop: bool = True,
                   version: str = DEFAULT_VERSION, gains: BalanceGains | None = None,
-                  loop: str = "simulator", held: bool = True) -> StepResponse:
-    """Run the experiment once for ``phase`` ("double", "single-pitch", "single-roll") on ``loop``, with the
-    balancer as shipped (as `naomimic step-response` does) or, ``held=False``, the PIDs alone."""
-    return StepExperiment(phase, version, loop=loop, held=held).run(gains, tilt_deg, closed_loop)
+                  loop: str = "simulator", held: bool = True, sensors: SensorModel = IDEAL) -> StepResponse:
+    """Run the experiment once for ``phase`` ("double", "single-pitch", "single-roll") on ``loop`` with
+    ``sensors``, with the balancer as shipped (as `naomimic step-response` does) or, ``held=False``, the PIDs
+    alone."""
+    return StepExperiment(phase, version, loop=loop, held=held, sensors=sensors).run(gains, tilt_deg, closed_loop)
