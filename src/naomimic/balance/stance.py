@@ -5,7 +5,7 @@ leg servos' commands over `HORIZON` ticks on the `linear.LinearModel` of the rob
 the state the `linear.Kalman` filter estimates from the robot's readings, re-planned every tick, within the
 limits the safety layer keeps (0.8 x no-load speed, 30 rad/s^2, the joint ranges and the ankles' coupled
 ranges) and with the centre of pressure inside the support: a PID on the CoM's tilt through the servos
-settles in 0.65-0.72 s, this in ~0.3-0.5 s (README, Benchmarks). The cost per tick x'Qx + u'Ru (`linear`'s
+settles in 0.65-0.72 s, this in ~0.25-0.5 s (README, Benchmarks). The cost per tick x'Qx + u'Ru (`linear`'s
 weights) over the horizon, the LQR's cost-to-go x'Px after it, condensed to a QP in U = (u_0 .. u_N-1) with
 the predictions X = Phi x0 + G U, solved by DAQP (a dual active-set solver for dense QPs) in one workspace:
 the Hessian is factorised once, each tick updates the linear term and the bounds and starts from the last
