@@ -43,7 +43,8 @@ MARGIN = 0.1  # of the support rectangle's half-size, kept between the centre of
 POSITION_WEIGHT, VELOCITY_WEIGHT, RATE_WEIGHT, JOINT_WEIGHT = 7e4, 100.0, 1.0, 1e-3
 PROCESS_NOISE = (1e-4, 1e-3)  # the filter's model error per tick: positions (rad, m), velocities (/s)
 # rad: how flat the filter takes the support's soles to lie where they settled (in a held pose the simulator's
-# move by ~0.01 deg); the legs' encoders then carry the torso's orientation, which a NAO's IMU gives to ~0.5 deg
+# lie within 0.02 deg of flat); the legs' encoders then carry the torso's orientation, which a NAO's IMU gives to
+# ~0.5 deg
 FLAT = 1e-3
 # rad/s: the leg joints' rate at which the filter's friction loss reaches 76 % of its full torque (tanh 1). On a NAO's
 # readings, of the step experiment's responses and pushes: at 0.01 and 0.05, 1 and 4 of 180 fell (20 noise seeds,
@@ -177,11 +178,11 @@ class Kalman:
     orientation, the joints) and the gyro's rate, with v's standard deviations the sensor model's
     (orientation; the height through a 0.3 m lever on it; the encoders' step / sqrt 12; gyro), and the
     support's soles' tilts (``model.tilt`` x, measured 0 within `FLAT`: without it, on a NAO's readings, 8 of
-    the step experiment's 360 responses and pushes over 40 noise seeds fell, none with it), and the model's
-    own error taken as white noise of `PROCESS_NOISE` per tick on the positions and on the
-    velocities. Each reading corrects the estimate of the state it measured, which is then predicted
-    through the commands sent since and the joints' friction (x' = A x + B (u + w(x)), `LinearModel.friction`):
-    ``sent(u)`` after each."""
+    the step experiment's 360 responses and pushes over 40 noise seeds fell; with it none, 1 with the friction
+    too, `FRICTION_SPEED`), and the model's own error taken as white noise of `PROCESS_NOISE` per tick on the
+    positions and on the velocities. Each reading corrects the estimate of the state it measured, which is
+    then predicted through the commands sent since and the joints' friction (x' = A x + B (u + w(x)),
+    `LinearModel.friction`): ``sent(u)`` after each."""
 
     def __init__(self, model: LinearModel, sensors: SensorModel, held: np.ndarray):
         self.model, self.estimator = model, DifferenceEstimator(model)
