@@ -196,7 +196,8 @@ def test_a_walk_is_imitated_standing_and_the_reference_never_jumps(shared_mocap)
 
 
 def test_simulate_command_writes_the_summary(tmp_path):
-    """`simulate` with a NAO's imperfect sensors (`--sensors noisy`): the built-in motion still stands."""
+    """`simulate` with a NAO's imperfect sensors (`--sensors noisy`): the built-in motion still stands, and its
+    holds are balanced by the held pose's MPC for a while."""
     out = tmp_path / "s.json"
     run = subprocess.run([sys.executable, "-m", "naomimic.cli", "simulate", "--builtin", "--sensors", "noisy",
                           "--json", out], capture_output=True, text=True, timeout=600)
@@ -204,8 +205,9 @@ def test_simulate_command_writes_the_summary(tmp_path):
     summary = json.loads(out.read_text())
     for key in ("fell", "fall_time_s", "frames", "duration_s", "realtime_factor", "single_support_s_human",
                 "single_support_s_robot", "single_support_s_robot_before_release", "min_gcom_margin_m",
-                "mean_direction_similarity", "joint_limit_violations"):
+                "held_pose_mpc_s", "mean_direction_similarity", "joint_limit_violations"):
         assert key in summary
+    assert 1.0 < summary["held_pose_mpc_s"] < 0.5 * summary["duration_s"]
     assert summary["fell"] is False and summary["frames"] > 3000 and summary["sensors"] == "noisy"
     assert summary["single_support_s_robot"] > 0.8 * summary["single_support_s_human"]
 

@@ -160,7 +160,7 @@ class BalanceStatus:
     capture: np.ndarray  # (2,) the capture point's tilt: the PIDs' input
     correction: np.ndarray  # (2,) ankle pitch b, roll a
     terms: np.ndarray  # (2, 3) the feedback's P, I and D terms per axis (rad, the corrections' signs)
-    planned: bool  # the legs followed the held pose's MPC: the PIDs' correction and terms were not sent
+    planned: bool = False  # the legs followed the held pose's MPC: the PIDs' correction and terms were not sent
 
 
 class AnkleStrategy:

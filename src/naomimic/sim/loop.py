@@ -103,6 +103,8 @@ class SimulationResult:
             "single_support_s_robot_before_release": (round(float(self.before_release().sum()) * dt, 3)
                                                       if margins else None),  # None: no balancer
             "min_gcom_margin_m": round(min(margins), 4) if margins else None,
+            "held_pose_mpc_s": (round(sum(s.planned for s in self.status if s is not None) * dt, 3)
+                                if margins else None),  # the legs driven by the held pose's MPC
             "mean_direction_similarity": round(float(np.nanmean(self.trajectory.direction_similarity())), 4),
             "joint_limit_violations": int(np.sum(~within_limits(self.command, load_robot(self.trajectory.version)))),
         }
