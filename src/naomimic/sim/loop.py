@@ -42,6 +42,11 @@ class Loop:
     rate: float
     latency: int
 
+    def readings(self, sensors: SensorModel) -> SensorModel:
+        """``sensors`` on this loop: as late as the larger of their latency and the loop's (the two stand for
+        the same delay, a DCM cycle)."""
+        return replace(sensors, latency=max(sensors.latency, self.latency))
+
 
 # The simulator's own loop, and `naomimic run`'s through NAOqi: 50 Hz, a reading reaching the motors
 # 40-60 ms later (ALMotion plans each command at its next 20 ms cycle, whose phase the client does not
@@ -135,12 +140,11 @@ def simulate(skeleton: Skeleton, version: str = DEFAULT_VERSION, *, balance: boo
     ``smoothing`` defaults to `BALANCED_SMOOTHING` with balance and to the One Euro defaults without;
     ``sensors``: what the controller's readings get wrong (exact by default); ``balancer``: one of your own (a
     `naomimic.balance.Balancer`; default: `ankle_strategy` for ``loop`` and ``sensors``); ``loop``: the
-    control loop's rate and latency (`LOOPS`; the readings as late as the larger of its latency and the
-    sensors', which stand for the same delay, a DCM cycle)."""
+    control loop's rate and latency (`LOOPS`, `Loop.readings`)."""
     timing = LOOPS[loop]
     smoothing = smoothing or (BALANCED_SMOOTHING if balance else OneEuro())
     clip = resample(skeleton, timing.rate)
-    sensors = replace(sensors, latency=max(sensors.latency, timing.latency))
+    sensors = timing.readings(sensors)
     sim = Simulation(version, sensors)
     balancer = (balancer or ankle_strategy(sim.robot, loop, sensors)) if balance else None
     retargeter = Retargeter(version, smoothing=smoothing, balancer=balancer)

@@ -27,7 +27,7 @@ from __future__ import annotations
 import copy
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import ConvexHull
@@ -155,7 +155,7 @@ class StepExperiment:
     start, and the last one's snapshot is kept for the responses that follow. ``held``: the balancer as
     shipped (`loop.ankle_strategy`: on the simulator's loop, the held pose's MPC engages while it settles
     and takes the responses); else the PIDs alone (what `naomimic tune` tunes). ``sensors``: the controller's
-    readings, as late as the larger of their latency and the loop's."""
+    readings (`Loop.readings`)."""
 
     def __init__(self, phase: str = "double", version: str = DEFAULT_VERSION, settle: float = 4.0,
                  loop: str = "simulator", gains: BalanceGains | None = None, held: bool = False,
@@ -164,7 +164,7 @@ class StepExperiment:
         self.wanted, self.axis = PHASES[phase]
         self.rate = LOOPS[loop].rate
         self.frame = _stance_pose(phase)
-        self.sim = Simulation(version, replace(sensors, latency=max(sensors.latency, LOOPS[loop].latency)))
+        self.sim = Simulation(version, LOOPS[loop].readings(sensors))
         # `run`'s and `push`'s default: the gains given, else those tuned for the loop
         self.gains = gains or BalanceGains.of(self.sim.robot, loop)
         self._size_pushes()
