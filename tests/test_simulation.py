@@ -242,15 +242,15 @@ def test_step_response_command_reports_both_loops_and_the_pushes(tmp_path):
 
 
 def test_step_response_command_runs_on_a_naos_readings(tmp_path):
-    """``--sensors noisy``: the experiment on a NAO's readings (its theta, the balancer's estimate, as noisy as
-    they are), and the robot stands."""
+    """``--sensors noisy``: the experiment on a NAO's readings. The robot stands, and its response settles: theta is
+    the simulator's exact one, whose 2 % band the balancer's noisy estimate never entered."""
     out = tmp_path / "r.json"
     run = subprocess.run([sys.executable, "-m", "naomimic.cli", "step-response", "--phase", "single-roll",
                           "--sensors", "noisy", "--json", out], capture_output=True, text=True, timeout=600)
     assert run.returncode == 0, run.stderr
     closed, opened = json.loads(out.read_text())
     assert not closed["fell"] and not opened["fell"]
-    assert closed["settling_time_s"] > 1.0  # the noise alone leaves a 2 % band of 4 deg
+    assert closed["settling_time_s"] < 0.5 * opened["settling_time_s"]
 
 
 def test_step_response_command_refuses_a_tilt_out_of_range():

@@ -293,6 +293,11 @@ class AnkleStrategy:
         self._posed = self._posed[1:] + ((foot, torso),)
         return q
 
+    def pendulum(self, state: BodyState) -> np.ndarray:
+        """theta (2,) of ``state`` (another reading's, e.g. an exact one) against this tick's reference."""
+        single = self.stance if self.phase == Phase.SINGLE else -1
+        return _pendulum(state.com, state.soles, state.centres, state.heading, self.weight, self.side, single)[0]
+
     @property
     def planned(self) -> bool:
         """Whether the last command was planned within the limits (the stance mode's), so that the safety

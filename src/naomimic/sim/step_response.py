@@ -19,13 +19,16 @@ the peak excursion of theta from its final value and the recovery time, the last
 than `RECOVERY_BAND` of that peak away.
 Both run on one of two control loops (`LOOPS`): the simulator's own, or `naomimic run`'s through
 NAOqi, slower and with later readings; and on exact readings or a NAO's (`sensors`). theta is the
-balancer's own estimate: on a NAO's readings its noise alone exceeds a 2 % band of a 4 deg tilt (0.08 deg).
+experiment's, not the balancer's: the tilt of the simulator's exact reading, as late as the balancer's, against
+the balancer's reference. On a NAO's readings the balancer's own estimate never settled: its noise alone
+exceeds a 2 % band of a 4 deg tilt (0.08 deg).
 """
 
 from __future__ import annotations
 
 import copy
 import math
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -33,8 +36,10 @@ import numpy as np
 from scipy.spatial import ConvexHull
 
 from ..balance.ankle import AnkleStrategy, BalanceGains, Phase
+from ..balance.state import Estimator
 from ..pipeline import Retargeter
 from ..robot.description import DEFAULT_VERSION, GRAVITY
+from ..robot.kinematics import kinematics
 from ..sources.builtin import builtin_motion, timeline
 from .loop import LOOPS, ankle_strategy, start
 from .sensors import IDEAL, SensorModel
@@ -165,6 +170,7 @@ class StepExperiment:
         self.rate = LOOPS[loop].rate
         self.frame = _stance_pose(phase)
         self.sim = Simulation(version, LOOPS[loop].readings(sensors))
+        self._exact = Estimator(kinematics(version))  # of the exact readings, for the theta recorded
         # `run`'s and `push`'s default: the gains given, else those tuned for the loop
         self.gains = gains or BalanceGains.of(self.sim.robot, loop)
         self._size_pushes()
@@ -260,14 +266,18 @@ class StepExperiment:
     def _record(self, retargeter: Retargeter, duration: float,
                 before: Callable[[int], None] | None = None) -> tuple[np.ndarray, np.ndarray, bool]:
         """(times, theta of the tested axis, fell) over ``duration`` s of ticks, ``before(k)`` ahead of
-        tick k; stops at a fall."""
+        tick k; stops at a fall. theta is that of the exact reading the balancer's stands for (module
+        docstring): the one before the tick, as many ticks late as its sensors'."""
         times, theta = [], []
+        late = deque([self.sim.measure()] * self.sim.sensors.model.latency)
         for k in range(round(duration * self.rate)):
             if before is not None:
                 before(k)
+            late.append(self.sim.measure())
             self.tick(retargeter)
             times.append(k / self.rate)
-            theta.append(retargeter.balancer.status.theta[self.axis])
+            m = late.popleft()
+            theta.append(retargeter.balancer.pendulum(self._exact(m.q, m.torso, m.fsr))[self.axis])
             if self.sim.fallen():
                 return np.array(times), np.array(theta), True
         return np.array(times), np.array(theta), False
