@@ -243,7 +243,7 @@ def test_step_response_command_reports_both_loops_and_the_pushes(tmp_path):
 
 def test_step_response_command_runs_on_a_naos_readings(tmp_path):
     """``--sensors noisy``: the experiment on a NAO's readings. The robot stands, and its response settles: theta is
-    the simulator's exact one, whose 2 % band the balancer's noisy estimate never entered."""
+    the simulator's exact one there, whose 2 % band the balancer's noisy estimate never entered."""
     out = tmp_path / "r.json"
     run = subprocess.run([sys.executable, "-m", "naomimic.cli", "step-response", "--phase", "single-roll",
                           "--sensors", "noisy", "--json", out], capture_output=True, text=True, timeout=600)

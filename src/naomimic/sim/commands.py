@@ -162,7 +162,8 @@ def register(sub, parents: dict) -> None:
                    help="also push the torso each way (the tuning's push: the capture point 80 %% of the way to the"
                         " support polygon's edge), feedback on")
     r.add_argument("--loop", choices=LOOP_NAMES, default="simulator", help=LOOP_HELP)
-    r.add_argument("--sensors", **SENSORS)
+    r.add_argument("--sensors", **dict(SENSORS, help=SENSORS["help"] + "; on noisy readings theta is measured on"
+                                                                        " the simulator's exact ones"))
     r.add_argument("--pids", action="store_true",
                    help="the ankle strategy's PIDs alone (what `tune` tunes), without the held pose's MPC")
     add_output(r, "--json", help="write the results to OUT.json")

@@ -19,9 +19,9 @@ the peak excursion of theta from its final value and the recovery time, the last
 than `RECOVERY_BAND` of that peak away.
 Both run on one of two control loops (`LOOPS`): the simulator's own, or `naomimic run`'s through
 NAOqi, slower and with later readings; and on exact readings or a NAO's (`sensors`). theta is the
-experiment's, not the balancer's: the tilt of the simulator's exact reading, as late as the balancer's, against
-the balancer's reference. On a NAO's readings the balancer's own estimate never settled: its noise alone
-exceeds a 2 % band of a 4 deg tilt (0.08 deg).
+balancer's own estimate on exact readings (what `naomimic tune` scores). On a NAO's readings that estimate's
+noise alone exceeds a 2 % band of a 4 deg tilt (0.08 deg), and theta is the tilt of the simulator's exact
+reading instead, as late as the balancer's, against the balancer's reference.
 """
 
 from __future__ import annotations
@@ -170,7 +170,7 @@ class StepExperiment:
         self.rate = LOOPS[loop].rate
         self.frame = _stance_pose(phase)
         self.sim = Simulation(version, LOOPS[loop].readings(sensors))
-        self._exact = Estimator(kinematics(version))  # of the exact readings, for the theta recorded
+        self._exact = None if sensors.ideal else Estimator(kinematics(version))  # for theta on a NAO's readings
         # `run`'s and `push`'s default: the gains given, else those tuned for the loop
         self.gains = gains or BalanceGains.of(self.sim.robot, loop)
         self._size_pushes()
@@ -266,8 +266,8 @@ class StepExperiment:
     def _record(self, retargeter: Retargeter, duration: float,
                 before: Callable[[int], None] | None = None) -> tuple[np.ndarray, np.ndarray, bool]:
         """(times, theta of the tested axis, fell) over ``duration`` s of ticks, ``before(k)`` ahead of
-        tick k; stops at a fall. theta is that of the exact reading the balancer's stands for (module
-        docstring): the one before the tick, as many ticks late as its sensors'."""
+        tick k; stops at a fall. On a NAO's readings theta is that of the exact reading the balancer's stands
+        for (module docstring): the one before the tick, as many ticks late as its sensors'."""
         times, theta = [], []
         late = deque([self.sim.measure()] * self.sim.sensors.model.latency)
         for k in range(round(duration * self.rate)):
@@ -277,7 +277,9 @@ class StepExperiment:
             self.tick(retargeter)
             times.append(k / self.rate)
             m = late.popleft()
-            theta.append(retargeter.balancer.pendulum(self._exact(m.q, m.torso, m.fsr))[self.axis])
+            balancer = retargeter.balancer
+            theta.append(balancer.status.theta[self.axis] if self._exact is None else
+                         balancer.pendulum(self._exact(m.q, m.torso, m.fsr))[self.axis])
             if self.sim.fallen():
                 return np.array(times), np.array(theta), True
         return np.array(times), np.array(theta), False
