@@ -35,7 +35,7 @@ system-deps:
 # videos and cameras: MediaPipe 0.10.21 (numpy<2, its pose model inside the wheel) in its own environment,
 # ~/.cache/naomimic/mediapipe-0.10.21 (or $$NAOMIMIC_MEDIAPIPE_VENV); made once, reused
 camera-env: $(VENV)/.installed
-	$(BIN)/python -m naomimic.sources.camera setup
+	$(BIN)/naomimic camera-setup
 
 demo: $(VENV)/.installed
 	MUJOCO_GL=$${MUJOCO_GL:-egl} $(BIN)/naomimic demo

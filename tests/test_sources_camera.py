@@ -2,7 +2,7 @@
 
 Without MediaPipe: the landmark -> joint mapping (axes, sides, visibility, floor) on synthetic
 BlazePose landmarks, and the worker protocol with a fake worker. With the MediaPipe environment
-(`python -m naomimic.sources.camera setup`; the tests skip without it, or fail with
+(`naomimic camera-setup`; the tests skip without it, or fail with
 NAOMIMIC_REQUIRE_MEDIAPIPE=1): real photos and footage of people read from installed packages
 (matplotlib's Grace Hopper, in the MediaPipe environment; Debian's opencv-doc: basketball1.png, a
 person standing, and vtest.avi, pedestrians), and a mannequin rendered by MuJoCo performing the
@@ -245,7 +245,7 @@ def test_missing_environment(tmp_path, monkeypatch):
     video = tmp_path / "clip.mp4"
     video.write_bytes(b"\0\0\0\x20ftypisom" + bytes(100))
     with pytest.raises(InputError, match=r"clip\.mp4: reading videos needs the MediaPipe environment: run "
-                                         r"`python -m naomimic\.sources\.camera setup` once"):
+                                         r"`naomimic camera-setup` once"):
         read_motion(video)
 
 
@@ -255,7 +255,7 @@ def test_missing_environment_cli(tmp_path):
     run = subprocess.run([sys.executable, "-m", "naomimic.cli", "retarget", str(video)], capture_output=True,
                          text=True, env=os.environ | {"NAOMIMIC_MEDIAPIPE_VENV": str(tmp_path / "none")}, timeout=300)
     assert run.returncode == 2 and run.stdout == ""
-    assert run.stderr.count("\n") == 1 and "python -m naomimic.sources.camera setup" in run.stderr
+    assert run.stderr.count("\n") == 1 and "naomimic camera-setup" in run.stderr
 
 
 # ---- Real MediaPipe ------------------------------------------------------------------------------------

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import subprocess
 import sys
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from importlib import import_module, metadata
@@ -170,6 +171,17 @@ def cmd_formats(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_camera_setup(args: argparse.Namespace) -> int:
+    from .sources.camera import VENV, setup
+
+    try:
+        print(setup(VENV, args.python, args.force))
+    except subprocess.CalledProcessError as error:
+        print(f"naomimic camera-setup: setting up MediaPipe failed: {error}", file=sys.stderr)
+        return 1
+    return 0
+
+
 def cmd_export_mjcf(args: argparse.Namespace) -> int:
     from .sim.mjcf import export_mjcf
 
@@ -202,6 +214,14 @@ def parser() -> argparse.ArgumentParser:
     r.set_defaults(run=cmd_retarget)
 
     sub.add_parser("formats", help="list the supported input formats").set_defaults(run=cmd_formats)
+
+    c = sub.add_parser("camera-setup", help="make the MediaPipe environment that reads videos and cameras, once",
+                       description="Make the MediaPipe environment that reads videos and cameras, in"
+                                   " ~/.cache/naomimic/mediapipe-0.10.21 (NAOMIMIC_MEDIAPIPE_VENV names another"
+                                   " folder); prints its Python.")
+    c.add_argument("--python", default=sys.executable, help="the base Python, 3.9 to 3.12 (default this one)")
+    c.add_argument("--force", action="store_true", help="make it anew even if it is there")
+    c.set_defaults(run=cmd_camera_setup)
 
     m = sub.add_parser("export-mjcf", parents=[robot], help="write the MuJoCo model and scene")
     add_output(m, "directory", folder=True)

@@ -4,7 +4,7 @@ MediaPipe 0.10.21 is the last release whose wheel carries its pose model (pose_l
 with ``model_complexity=1``), so it runs without a network; it needs numpy < 2 and the project numpy
 2. It therefore lives in its own virtual environment, made once by `setup`::
 
-    python -m naomimic.sources.camera setup     # -> ~/.cache/naomimic/mediapipe-0.10.21
+    naomimic camera-setup     # -> ~/.cache/naomimic/mediapipe-0.10.21
 
 (``NAOMIMIC_MEDIAPIPE_VENV`` names another folder). There `camera_worker.py` runs as a separate
 process and streams each frame's 33 BlazePose world landmarks as a JSON line; this module, in the
@@ -40,7 +40,6 @@ and `open_camera` yield frames live, one at a time, for the closed loop.
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import json
 import math
@@ -67,7 +66,7 @@ REQUIREMENTS = ("numpy<2", "opencv-python-headless<4.12", "protobuf>=4.25.3,<5",
                 "flatbuffers>=2.0", "matplotlib")
 VENV = Path(os.environ.get("NAOMIMIC_MEDIAPIPE_VENV") or
             Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "naomimic" / "mediapipe-0.10.21")
-SETUP = "python -m naomimic.sources.camera setup"
+SETUP = "naomimic camera-setup"
 WORKER = Path(__file__).with_name("camera_worker.py")
 READY = ".naomimic-ready"  # written into the environment once its set-up has finished
 
@@ -274,18 +273,3 @@ def setup(venv: Path = VENV, base: str = sys.executable, force: bool = False) ->
 
 def _python(venv: Path) -> Path:
     return venv / ("Scripts/python.exe" if os.name == "nt" else "bin/python")
-
-
-if __name__ == "__main__":
-    parser = argparse.ArgumentParser(
-        prog="python -m naomimic.sources.camera",
-        description=f"Make the MediaPipe environment that reads videos and cameras, at {VENV} "
-                    "(NAOMIMIC_MEDIAPIPE_VENV names another folder).")
-    parser.add_argument("command", choices=["setup"])
-    parser.add_argument("--python", default=sys.executable, help="the base Python, 3.9 to 3.12 (default this one)")
-    parser.add_argument("--force", action="store_true", help="make it anew even if it is there")
-    args = parser.parse_args()
-    try:
-        print(setup(VENV, args.python, args.force))
-    except subprocess.CalledProcessError as error:
-        sys.exit(f"setting up MediaPipe failed: {error}")
