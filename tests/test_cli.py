@@ -128,6 +128,18 @@ def test_a_bad_option_exits_2_with_one_line_naming_it(args):
     assert args[-2 if args[-1][0] != "-" else -1] in lines[0]
 
 
+def test_camera_setup_refuses_a_missing_python_and_leaves_the_environment_alone(tmp_path):
+    """``camera-setup --python`` that does not exist: exit 2, one line naming it, and an environment that was
+    made stays marked ready (it is not half torn down first)."""
+    ready = tmp_path / ".naomimic-ready"
+    ready.write_text("mediapipe==0.10.21\n")
+    run = naomimic("camera-setup", "--python", str(tmp_path / "no-python"), "--force",
+                   env={**os.environ, "NAOMIMIC_MEDIAPIPE_VENV": str(tmp_path)})
+    lines = run.stderr.strip().splitlines()
+    assert run.returncode == 2 and len(lines) == 1 and "no-python" in lines[0] and "Traceback" not in run.stderr
+    assert ready.is_file()
+
+
 def test_version():
     from importlib import metadata
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import subprocess
 import sys
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -174,6 +175,8 @@ def cmd_formats(args: argparse.Namespace) -> int:
 def cmd_camera_setup(args: argparse.Namespace) -> int:
     from .sources.camera import VENV, setup
 
+    if shutil.which(args.python) is None:
+        raise InputError(args.python, "no such Python (--python)")
     try:
         print(setup(VENV, args.python, args.force))
     except subprocess.CalledProcessError as error:
