@@ -269,20 +269,26 @@ class StepExperiment:
         tick k; stops at a fall. On a NAO's readings theta is that of the exact reading the balancer's stands
         for (module docstring): the one before the tick, as many ticks late as its sensors'."""
         times, theta = [], []
-        late = deque([self.sim.measure()] * self.sim.sensors.model.latency)
+        late = None if self._exact is None else deque([self.sim.measure()] * self.sim.sensors.model.latency)
         for k in range(round(duration * self.rate)):
             if before is not None:
                 before(k)
-            late.append(self.sim.measure())
+            if late is not None:
+                late.append(self.sim.measure())
             self.tick(retargeter)
             times.append(k / self.rate)
-            m = late.popleft()
-            balancer = retargeter.balancer
-            theta.append(balancer.status.theta[self.axis] if self._exact is None else
-                         balancer.pendulum(self._exact(m.q, m.torso, m.fsr))[self.axis])
+            theta.append(self._theta(retargeter.balancer, late))
             if self.sim.fallen():
                 return np.array(times), np.array(theta), True
         return np.array(times), np.array(theta), False
+
+    def _theta(self, balancer: AnkleStrategy, late: deque | None) -> float:
+        """The tested axis' theta this tick: the balancer's, or (``late``: the exact readings since the one it
+        stands for) that of the exact reading."""
+        if late is None:
+            return float(balancer.status.theta[self.axis])
+        m = late.popleft()
+        return float(balancer.pendulum(self._exact(m.q, m.torso, m.fsr))[self.axis])
 
 
 def step_response(phase: str = "double", tilt_deg: float = 4.0, *, closed_loop: bool = True,
