@@ -71,7 +71,11 @@ from .support import Hull, Support, margin
 if TYPE_CHECKING:
     from ..sim.simulation import Measurement
 
-LIMIT = math.radians(25.0)  # largest ankle correction per axis (rad)
+# largest ankle correction per axis (rad), within which the joints' ranges bound it (`_room`): at 25 deg the
+# pitch correction sat at its bound while CMU 13_29, 1.3 x faster on the NAOqi loop, tipped forwards (the CoM 17 ->
+# 30 deg ahead) and fell at 18.5 s; at 30, 35 or 45 deg it stands, and the other 311 runs of bench/balance.py's
+# clips and variants fall or stand as they did (the 240 s and the running clips too, bench/clips.py)
+LIMIT = math.radians(35.0)
 # While balancing, the torso leans at most this from the vertical: a person's deep or diagonal bend
 # (CMU 13_29's windmill toe touches lean the trunk 70 deg), imitated fully with the feet planted, drives
 # a hip roll to its limit, where the roll correction has no room left, and the robot tips over sideways.
