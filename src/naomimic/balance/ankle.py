@@ -74,7 +74,7 @@ if TYPE_CHECKING:
 # largest ankle correction per axis (rad), within which the joints' ranges bound it (`_room`): at 25 deg the
 # pitch correction sat at its bound while CMU 13_29, 1.3 x faster on the NAOqi loop, tipped forwards (the CoM 17 ->
 # 30 deg ahead) and fell at 18.5 s; at 30, 35 or 45 deg it stands, and the other 311 runs of bench/balance.py's
-# clips and variants fall or stand as they did (the 240 s and the running clips too, bench/clips.py)
+# clips and variants fall or stand as they did (at 35 deg the unseen clips of bench/clips.py too)
 LIMIT = math.radians(35.0)
 # While balancing, the torso leans at most this from the vertical: a person's deep or diagonal bend
 # (CMU 13_29's windmill toe touches lean the trunk 70 deg), imitated fully with the feet planted, drives

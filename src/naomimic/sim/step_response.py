@@ -43,7 +43,7 @@ from ..robot.kinematics import kinematics
 from ..sources.builtin import builtin_motion, timeline
 from .loop import LOOPS, ankle_strategy, start
 from .sensors import IDEAL, SensorModel
-from .simulation import Simulation
+from .simulation import Measurement, Simulation
 
 PHASES = {"double": (Phase.DOUBLE, 0), "double-roll": (Phase.DOUBLE, 1), "single-pitch": (Phase.SINGLE, 0),
           "single-roll": (Phase.SINGLE, 1)}
@@ -277,18 +277,16 @@ class StepExperiment:
                 late.append(self.sim.measure())
             self.tick(retargeter)
             times.append(k / self.rate)
-            theta.append(self._theta(retargeter.balancer, late))
+            theta.append(self._theta(retargeter.balancer, None if late is None else late.popleft()))
             if self.sim.fallen():
                 return np.array(times), np.array(theta), True
         return np.array(times), np.array(theta), False
 
-    def _theta(self, balancer: AnkleStrategy, late: deque | None) -> float:
-        """The tested axis' theta this tick: the balancer's, or (``late``: the exact readings since the one it
-        stands for) that of the exact reading."""
-        if late is None:
+    def _theta(self, balancer: AnkleStrategy, exact: Measurement | None) -> float:
+        """The tested axis' theta this tick: the balancer's, or that of the ``exact`` reading its own stands for."""
+        if exact is None:
             return float(balancer.status.theta[self.axis])
-        m = late.popleft()
-        return float(balancer.pendulum(self._exact(m.q, m.torso, m.fsr))[self.axis])
+        return float(balancer.pendulum(self._exact(exact.q, exact.torso, exact.fsr))[self.axis])
 
 
 def step_response(phase: str = "double", tilt_deg: float = 4.0, *, closed_loop: bool = True,
