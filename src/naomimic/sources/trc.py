@@ -112,9 +112,12 @@ def _number(text: str) -> float | None:
 
 
 def _row(path: Path, number: int, words: list[str], width: int) -> list[float]:
-    """The ``width`` numbers of a data row; blank or absent fields (missing markers) are NaN."""
+    """The ``width`` numbers of a data row (frame, time, then x, y, z per marker); blank or absent fields
+    (missing markers) are NaN, but a marker with only some of its three fields ends a row cut short."""
     if len(words) > width and any(word.strip() for word in words[width:]):
         raise InputError(path, f"line {number}: {len(words)} fields, more than the {width} of the header")
+    if len(words) < width and (len(words) - 2) % 3:
+        raise InputError(path, f"line {number}: {len(words)} fields, a marker's cut short (truncated?)")
     try:
         return [float(word) if word.strip() else np.nan for word in words[:width]] + [np.nan] * (width - len(words))
     except ValueError:
