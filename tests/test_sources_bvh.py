@@ -115,7 +115,7 @@ def _broken(text: str, tmp_path: Path, name: str = "broken.bvh") -> Path:
 @pytest.mark.parametrize(
     ("change", "problem"),
     [
-        (lambda text: text[: len(text) - 200], "values per frame|garbled"),  # cut inside the last frame
+        (lambda text: text[: len(text) - 200], r"frame 138: \d+ values, but the joints have 132 channels \(truncated"),
         (lambda text: text[: text.rindex("\n", 0, len(text) - 2)], "frames, but the header says"),  # a frame short
         (lambda text: text[: text.index("MOTION") - 30], "truncated"),  # cut in the hierarchy
         (lambda text: text[: text.index("Frame Time")], "MOTION header"),
@@ -125,9 +125,14 @@ def _broken(text: str, tmp_path: Path, name: str = "broken.bvh") -> Path:
         (lambda text: text.replace("CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation",
                                    "CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation", 1), "channel count"),
         (lambda text: text.replace("Zrotation", "Wrotation", 1), "unknown channel"),
+        (lambda text: text.replace("CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation",
+                                   "CHANNELS 5 Xposition Yposition Zposition Zrotation Xrotation", 1),
+         "132 values per frame, but the joints have 131 channels"),
+        (lambda text: text.replace("-0 0.0408292 93.9915", "-0 0.0408292 9x.9915", 1), "frame 1: expected 132 finite"),
+        (lambda text: text.replace("-0 0.0408292 93.9915", "-0 0.0408292 93.9915 1", 1), "frame 1: 133 values"),
         (lambda text: text.replace("JOINT Spine\n    {", "JOINT Spine\n", 1), "expected {"),
         (lambda text: text.replace("OFFSET 15.7357 0 0", "OFFSET 15.7357 0", 1), "3 finite numbers"),
-        (lambda text: text[:-3000] + "\udcff\udcfe garbled \x00 bytes " + text[-2900:], "garbled"),
+        (lambda text: text[:-3000] + "\udcff\udcfe garbled \x00 bytes " + text[-2900:], r"frame \d+: \d+ values"),
         (lambda text: text.replace("HIERARCHY", "HIERARCH", 1), "HIERARCHY"),
     ],
 )

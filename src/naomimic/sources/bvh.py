@@ -56,10 +56,9 @@ def parse(path: Path, rate: float | None = None) -> Tracks:
     """The joint tracks of a BVH file in its own units and axes; ``rate`` (Hz) overrides its frame time."""
     lines = read_text(path).splitlines()
     joints, motion = _hierarchy(path, lines)
-    frame_time, data = _motion(path, lines[motion:])
-    count, width = len(data), sum(len(joint.channels) for joint in joints)
-    if data.shape[1] != width:
-        raise InputError(path, f"{data.shape[1]} values per frame, but the joints have {width} channels")
+    width = sum(len(joint.channels) for joint in joints)
+    frame_time, data = _motion(path, lines[motion:], width)
+    count = len(data)
 
     translations = np.tile(np.array([joint.offset for joint in joints]), (count, 1, 1))
     rotations, first = [], 0
@@ -143,8 +142,8 @@ def _channels(path: Path, number: int, words: list[str]) -> list[tuple[str, str]
         raise InputError(path, f"line {number}: unknown channel {error.args[0]!r}") from None
 
 
-def _motion(path: Path, lines: list[str]) -> tuple[float, np.ndarray]:
-    """The frame time (s) and the (frames, values) array of the lines after MOTION."""
+def _motion(path: Path, lines: list[str], width: int) -> tuple[float, np.ndarray]:
+    """The frame time (s) and the (frames, ``width`` values) array of the lines after MOTION."""
     lines = [line for line in lines if line.strip()]
     frames = re.fullmatch(r"\s*frames\s*:\s*(\d+)\s*", lines[0], re.IGNORECASE) if lines else None
     timing = re.fullmatch(r"\s*frame\s+time\s*:\s*(\S+)\s*", lines[1], re.IGNORECASE) if len(lines) > 1 else None
@@ -159,8 +158,17 @@ def _motion(path: Path, lines: list[str]) -> tuple[float, np.ndarray]:
         raise InputError(path, f"{len(lines) - 2} frames, but the header says {frames[1]} (truncated?)")
     try:
         data = np.loadtxt(lines[2:], ndmin=2, comments=None)
-    except ValueError as error:
+    except ValueError as error:  # found and said: a row of another length, or a word that is no number
+        for k, line in enumerate(lines[2:], 1):
+            words = line.split()
+            if len(words) != width:
+                end = " (truncated?)" if k == len(lines) - 2 else ""
+                raise InputError(path, f"frame {k}: {len(words)} values, but the joints have {width} "
+                                       f"channels{end}") from None
+            numbers(path, f"frame {k}", words, width)
         raise InputError(path, f"garbled frame values ({error})") from None
+    if data.shape[1] != width:
+        raise InputError(path, f"{data.shape[1]} values per frame, but the joints have {width} channels")
     if not np.isfinite(data).all():
         raise InputError(path, "NaN or infinite values in the frames")
     return float(frame_time), data
