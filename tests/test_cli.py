@@ -107,6 +107,16 @@ def test_an_output_that_cannot_be_written_fails_at_once(tmp_path, command):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file", "a_folder"] and not any(folder.iterdir())
 
 
+@pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="no /proc (not Linux)")
+def test_an_output_where_the_file_system_refuses_files_fails_at_once():
+    """Root may write in /proc by its permissions, but the kernel makes no file there: exit 2, one line
+    naming the path, and no simulation run first (its summary is not printed)."""
+    run = naomimic("simulate", "--builtin", "--json", "/proc/naomimic.json")
+    lines = run.stderr.strip().splitlines()
+    assert run.returncode == 2 and len(lines) == 1 and "Traceback" not in run.stderr and not run.stdout
+    assert "/proc/naomimic.json: cannot be written" in lines[0]
+
+
 def test_an_unknown_offscreen_renderer_exits_2_with_one_line_naming_it(tmp_path):
     """MuJoCo refuses a MUJOCO_GL it does not know as it is imported: one line, before anything is written."""
     run = naomimic("simulate", "--builtin", "--json", tmp_path / "s.json", env={**os.environ, "MUJOCO_GL": "nonsense"})

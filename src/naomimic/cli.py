@@ -12,6 +12,7 @@ import os
 import shutil
 import subprocess
 import sys
+import tempfile
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from importlib import import_module, metadata
 from pathlib import Path
@@ -76,7 +77,8 @@ def add_output(parser: argparse.ArgumentParser, *flags: str, folder: bool | None
 def check_output(path: Path, folder: bool | None) -> None:
     """`InputError` unless ``path`` can be written as a file (``folder`` False), a folder (True) or either
     (None): an existing one of the right kind and writable, or a new one whose nearest existing ancestor is
-    a writable folder (the folders between are made)."""
+    a writable folder (the folders between are made). The folder that will hold the new files is tried
+    with a temporary file: permissions alone do not tell (root, read-only or virtual file systems)."""
     if path.exists():
         if folder is True and not path.is_dir():
             raise InputError(path, "is a file, not a folder")
@@ -84,12 +86,22 @@ def check_output(path: Path, folder: bool | None) -> None:
             raise InputError(path, "is a folder, not a file")
         if not os.access(path, os.W_OK):
             raise InputError(path, "cannot be written: permission denied")
+        _try_writing(path, path if path.is_dir() else path.absolute().parent)
         return
     ancestor = next(p for p in path.absolute().parents if p.exists())
     if not ancestor.is_dir():
         raise InputError(path, f"cannot be written: {ancestor} is a file")
     if not os.access(ancestor, os.W_OK | os.X_OK):
         raise InputError(path, f"cannot be written: no permission to write in {ancestor}")
+    _try_writing(path, ancestor)
+
+
+def _try_writing(path: Path, folder: Path) -> None:
+    """`InputError` for ``path`` unless a file can be made (and is removed again) in ``folder``."""
+    try:
+        tempfile.TemporaryFile(dir=folder).close()
+    except OSError as error:
+        raise InputError(path, f"cannot be written: {folder}: {error.strerror or error}") from None
 
 
 def read_source(args: argparse.Namespace, path: Path | None = None):

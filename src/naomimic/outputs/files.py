@@ -21,15 +21,21 @@ SUFFIXES = (".csv", ".json")
 
 
 def write_atomically(path: Path, write) -> None:
-    """Call ``write(file)`` on a temporary file in ``path``'s folder, then rename it to ``path``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    """Call ``write(file)`` on a temporary file in ``path``'s folder, then rename it to ``path``; a file
+    system's refusal (no room, no permission) is an `InputError` naming ``path``, and leaves nothing."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    except OSError as error:
+        raise InputError(path, f"cannot be written: {error.strerror or error}") from None
     try:
         with os.fdopen(fd, "w", newline="") as f:
             write(f)
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as error:
         os.unlink(tmp)
+        if isinstance(error, OSError):
+            raise InputError(path, f"cannot be written: {error.strerror or error}") from None
         raise
 
 
