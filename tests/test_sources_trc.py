@@ -193,7 +193,7 @@ def test_other_keypoint_sets_follow_the_name_rules():
     (lambda rows: rows[:-3], "97 frames, but the header says 100"),
     (lambda rows: rows[:5] + [rows[5].replace("\t0.", "\tx", 1)] + rows[6:], "line 6: a field is not a number"),
     (lambda rows: rows[:5] + [rows[5] + "\t1.0\t2.0"] + rows[6:], "more than the 65 of the header"),
-    (lambda rows: rows[:-1] + ["\t".join(rows[-1].split("\t")[:30])], "line 105: 30 fields, a marker's cut short"),
+    (lambda rows: rows[:-1] + ["\t".join(rows[-1].split("\t")[:30])], "line 105: 30 fields: the last marker is cut short"),
     (lambda rows: rows[:3], "not a TRC file"),
     (lambda rows: rows[:3] + ["Frame#\tTime"] + rows[4:], "no marker names"),
     (lambda rows: rows[:5], "no frames"),

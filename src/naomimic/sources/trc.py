@@ -117,7 +117,7 @@ def _row(path: Path, number: int, words: list[str], width: int) -> list[float]:
     if len(words) > width and any(word.strip() for word in words[width:]):
         raise InputError(path, f"line {number}: {len(words)} fields, more than the {width} of the header")
     if len(words) < width and (len(words) - 2) % 3:
-        raise InputError(path, f"line {number}: {len(words)} fields, a marker's cut short (truncated?)")
+        raise InputError(path, f"line {number}: {len(words)} fields: the last marker is cut short (truncated?)")
     try:
         return [float(word) if word.strip() else np.nan for word in words[:width]] + [np.nan] * (width - len(words))
     except ValueError:
