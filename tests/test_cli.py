@@ -55,7 +55,8 @@ def test_a_folder_converts_everything_and_reports_the_bad_file(shared_mocap, tmp
     run = naomimic("retarget", corpus, "-o", tmp_path / "out", "--jobs", 2)
     assert run.returncode == 2
     assert "broken.bvh" in run.stderr and "2 converted, 1 failed" in run.stderr
-    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["131_01.csv", "dataset-2_wave-both-hands_normal_001.csv"]
+    written = sorted(p.name for p in (tmp_path / "out").iterdir())
+    assert written == ["131_01.csv", "dataset-2_wave-both-hands_normal_001.csv"]
 
 
 @pytest.mark.parametrize("content", ["", "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0", "not a motion file at all\n"])
