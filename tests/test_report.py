@@ -5,6 +5,10 @@ from __future__ import annotations
 
 import json
 import re
+import signal
+import subprocess
+import sys
+import time
 
 import numpy as np
 import pytest
@@ -116,3 +120,20 @@ def test_without_a_renderer_a_video_fails_at_once_and_writes_nothing(tmp_path, o
     lines = run.stderr.strip().splitlines()
     assert run.returncode == 2 and len(lines) == 1 and "MUJOCO_GL=glfw" in lines[0] and "render" in lines[0]
     assert not any(tmp_path.iterdir())
+
+
+def test_ctrl_c_while_the_video_encodes_leaves_nothing(tmp_path):
+    """`simulate --video`, interrupted while the MP4 encodes (its temporary file is there, beside where it
+    goes): exit 130, and neither the video nor its temporary file is left."""
+    video = tmp_path / "s.mp4"
+    process = subprocess.Popen([sys.executable, "-m", "naomimic.cli", "simulate", "--builtin", "--video", str(video)],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 300
+    while not list(tmp_path.glob(".s.*.mp4")) and process.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(1.0)  # some frames in
+    assert process.poll() is None, "the video was written before it could be interrupted"
+    process.send_signal(signal.SIGINT)
+    _, err = process.communicate(timeout=120)
+    assert process.returncode == 130 and "interrupted" in err and "Traceback" not in err
+    assert not list(tmp_path.iterdir())

@@ -1,42 +1,21 @@
 """Trajectory files: CSV (a ``time`` column in s, then one column per NAOqi joint in rad) or JSON.
 
-Files are written to a temporary name beside the target and renamed into place, so a failed run
-never leaves a partial file.
+Files are written whole or not at all (`naomimic.atomic`).
 """
 
 from __future__ import annotations
 
 import csv
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from ..atomic import write_atomically
 from ..errors import InputError
 from ..pipeline import Trajectory
 
 SUFFIXES = (".csv", ".json")
-
-
-def write_atomically(path: Path, write) -> None:
-    """Call ``write(file)`` on a temporary file in ``path``'s folder, then rename it to ``path``; a file
-    system's refusal (no room, no permission) is an `InputError` naming ``path``, and leaves nothing."""
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    except OSError as error:
-        raise InputError(path, f"cannot be written: {error.strerror or error}") from None
-    try:
-        with os.fdopen(fd, "w", newline="") as f:
-            write(f)
-        os.replace(tmp, path)
-    except BaseException as error:
-        os.unlink(tmp)
-        if isinstance(error, OSError):
-            raise InputError(path, f"cannot be written: {error.strerror or error}") from None
-        raise
 
 
 def write_trajectory(trajectory: Trajectory, path: str | Path) -> Path:

@@ -78,7 +78,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise InputError(args.robot, "is not a NAOqi address: give tcp://HOST:9559")
     camera = args.source.startswith("camera:")
     skeleton = None if camera else read_source(args.source)
-    from .files import write_atomically
+    from ..atomic import write_atomically
     from .naoqi import NaoqiRobot, RobotLost
     from .robot_loop import play, run
 

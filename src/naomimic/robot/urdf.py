@@ -16,6 +16,7 @@ import xml.etree.ElementTree as ET
 from collections.abc import Iterable
 from pathlib import Path
 
+from naomimic.atomic import write_text
 from naomimic.robot.description import DEFAULT_VERSION, Robot, load_robot
 from naomimic.robot.shapes import SIDES, Shape, foot, link_shapes
 from naomimic.sim.mjcf import FOLLOWERS, inertia_terms, numbers
@@ -85,7 +86,4 @@ def urdf_xml(robot: Robot) -> str:
 
 def export_urdf(path: str | Path, version: str = DEFAULT_VERSION) -> Path:
     """Write the URDF of NAO ``version`` to ``path`` (parent folders created); return the path."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(urdf_xml(load_robot(version)))
-    return path
+    return write_text(path, urdf_xml(load_robot(version)))

@@ -19,7 +19,7 @@ LOOP_HELP = ("the control loop: the simulator's (default: 100 Hz) or naomimic ru
 
 def _write_json(path: Path | None, data) -> None:
     if path is not None:
-        from ..outputs.files import write_atomically
+        from ..atomic import write_atomically
 
         write_atomically(path, lambda f: json.dump(data, f, indent=2))
 
@@ -77,8 +77,10 @@ def _plot(path: Path, responses, pushes=()) -> None:
         ax.set(ylabel="CoM tilt from the reference (deg)")
         ax.legend()
         ax.grid(alpha=0.3)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
+    from ..atomic import replacing
+
+    with replacing(path) as temporary:
+        fig.savefig(temporary, dpi=120)
     plt.close(fig)
 
 

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from naomimic.atomic import write_text
 from naomimic.robot.description import DEFAULT_VERSION, Joint, Robot, load_robot
 from naomimic.robot.shapes import SIDES, Shape, adjacent_pairs, child_joints, foot, link_shapes
 
@@ -242,9 +243,5 @@ def export_mjcf(directory: str | Path, version: str = DEFAULT_VERSION) -> list[P
     """Write ``nao_<version>.xml`` and ``scene.xml`` into ``directory`` (created if needed); return both paths."""
     robot = load_robot(version)
     directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
-    model = directory / f"nao_{robot.version}.xml"
-    scene = directory / "scene.xml"
-    model.write_text(model_xml(robot))
-    scene.write_text(scene_xml(model.name))
-    return [model, scene]
+    model = write_text(directory / f"nao_{robot.version}.xml", model_xml(robot))
+    return [model, write_text(directory / "scene.xml", scene_xml(model.name))]

@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from matplotlib.figure import Figure
 
+from ..atomic import replacing, write_text
 from ..balance.ankle import Phase
 from ..balance.support import Support
 from ..human.skeleton import Skeleton
@@ -34,8 +35,8 @@ COLOURS = {"person": "tab:blue", "command": "tab:orange", "measured": "tab:green
 
 
 def _save(fig: Figure, path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=DPI)
+    with replacing(path) as temporary:
+        fig.savefig(temporary, dpi=DPI)
     return path
 
 
@@ -186,7 +187,7 @@ def write_report(directory: str | Path, recording: Recording, result: Simulation
         "Support phases": plot_phases(plots / "phases.png", recording, result),
         "Direction similarity": plot_similarity(plots / "similarity.png", result),
     }
-    (directory / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_text(directory / "summary.json", json.dumps(summary, indent=2) + "\n")
     blocks = []
     for title, file in sections.items():
         if file is not None:
@@ -197,5 +198,5 @@ def write_report(directory: str | Path, recording: Recording, result: Simulation
     rows = "".join(f"<tr><th>{html.escape(str(k))}</th><td>{html.escape(str(v))}</td></tr>" for k, v in summary.items())
     title = html.escape(Path(summary.get("source") or recording.source or "imitation").name)
     index = directory / "index.html"
-    index.write_text(PAGE.format(title=title, rows=rows, sections="\n".join(blocks)))
+    write_text(index, PAGE.format(title=title, rows=rows, sections="\n".join(blocks)))
     return index

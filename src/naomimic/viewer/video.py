@@ -25,6 +25,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
+from ..atomic import replacing  # noqa: E402
 from ..errors import InputError  # noqa: E402
 from ..sim.mjcf import modelled_joints  # noqa: E402
 from ..sim.simulation import Simulation  # noqa: E402
@@ -168,15 +169,17 @@ def write_video(recording: Recording, path: str | Path, fps: float = FPS, size: 
     import imageio_ffmpeg
 
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     painter = Painter(recording, size)
-    writer = imageio_ffmpeg.write_frames(str(path), size, fps=fps, macro_block_size=8,
-                                         output_params=["-movflags", "+faststart"])
-    writer.send(None)
     try:
-        for k in tqdm(frame_ticks(recording, fps), desc="video", unit="frame", disable=None, leave=False):
-            writer.send(np.ascontiguousarray(painter(recording[k])))
+        with replacing(path) as temporary:
+            writer = imageio_ffmpeg.write_frames(str(temporary), size, fps=fps, macro_block_size=8,
+                                                 output_params=["-movflags", "+faststart"])
+            writer.send(None)
+            try:
+                for k in tqdm(frame_ticks(recording, fps), desc="video", unit="frame", disable=None, leave=False):
+                    writer.send(np.ascontiguousarray(painter(recording[k])))
+            finally:
+                writer.close()
     finally:
-        writer.close()
         painter.close()
     return path
