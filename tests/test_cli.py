@@ -32,6 +32,18 @@ def test_builtin_to_csv(tmp_path):
     assert np.all(q >= ROBOT.lower - 1e-6) and np.all(q <= ROBOT.upper + 1e-6)
 
 
+def test_outputs_are_made_as_open_makes_files(tmp_path):
+    """Written whole under a temporary name, a file still gets the permissions the umask gives (a lab's report
+    or model readable by the group), and no temporary file stays beside it."""
+    umask = os.umask(0)
+    os.umask(umask)
+    assert naomimic("retarget", "--builtin", "-o", tmp_path / "b.csv", "--rate", 10).returncode == 0
+    assert naomimic("export-mjcf", tmp_path / "model").returncode == 0
+    written = [tmp_path / "b.csv", tmp_path / "model" / "nao_v6.xml", tmp_path / "model" / "scene.xml"]
+    assert sorted(tmp_path.rglob("*")) == sorted([*written, tmp_path / "model"])
+    assert all(path.stat().st_mode & 0o777 == 0o666 & ~umask for path in written)
+
+
 def test_builtin_to_json(tmp_path):
     out = tmp_path / "b.json"
     assert naomimic("retarget", "--builtin", "-o", out, "--robot", "v4").returncode == 0

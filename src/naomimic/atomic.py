@@ -7,7 +7,7 @@ or failed run (Ctrl-C while a video encodes, a full disk) leaves neither a parti
 from __future__ import annotations
 
 import os
-import tempfile
+import secrets
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -24,11 +24,9 @@ def replacing(path: str | Path) -> Iterator[Path]:
     path = Path(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
-        os.close(fd)
+        temporary = _new_file(path)
     except OSError as error:
         raise InputError(path, f"cannot be written: {error.strerror or error}") from None
-    temporary = Path(name)
     try:
         yield temporary
         os.replace(temporary, path)
@@ -37,6 +35,18 @@ def replacing(path: str | Path) -> Iterator[Path]:
         if isinstance(error, OSError):
             raise InputError(path, f"cannot be written: {error.strerror or error}") from None
         raise
+
+
+def _new_file(path: Path) -> Path:
+    """A new, empty file of a random name beside ``path``, made as `open` makes one (its permissions by the
+    umask, where `tempfile.mkstemp` would give 0600, leaving a report unreadable to others)."""
+    while True:
+        temporary = path.with_name(f".{path.stem}.{secrets.token_hex(4)}{path.suffix}")
+        try:
+            os.close(os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+            return temporary
+        except FileExistsError:
+            continue
 
 
 def write_atomically(path: str | Path, write: Callable[[TextIO], object]) -> None:
