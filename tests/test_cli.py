@@ -120,6 +120,22 @@ def test_an_output_that_cannot_be_written_fails_at_once(tmp_path, command):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file", "a_folder"] and not any(folder.iterdir())
 
 
+@pytest.mark.parametrize(("command", "types"), [
+    (["simulate", "--builtin", "--video", "{folder}/s.avi"], "use .mp4"),
+    (["simulate", "--builtin", "--video", "{folder}/s"], "(none): use .mp4"),
+    (["step-response", "--plot", "{folder}/p.txt"], ".png"),
+])
+def test_an_output_of_a_type_its_writer_cannot_write_fails_at_once(tmp_path, command, types):
+    """A video that ffmpeg would be asked to write as AVI, a plot as text: exit 2, one line naming the
+    path and the types there are, before the simulation runs (no summary) and with nothing written."""
+    args = [a.format(folder=tmp_path) for a in command]
+    run = naomimic(*args)
+    lines = run.stderr.strip().splitlines()
+    assert run.returncode == 2 and len(lines) == 1 and not run.stdout
+    assert lines[0].startswith(f"naomimic: {args[-1]}: unknown output type") and types in lines[0]
+    assert not any(tmp_path.iterdir())
+
+
 @pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="no /proc (not Linux)")
 def test_an_output_where_the_file_system_refuses_files_fails_at_once():
     """Root may write in /proc by its permissions, but the kernel makes no file there: exit 2, one line

@@ -13,6 +13,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from importlib import import_module, metadata
 from pathlib import Path
@@ -66,12 +67,24 @@ def number_in(kind: type, low: float, high: float, *, above: bool = False):
 RATE = number_in(float, 0.0, 1000.0, above=True)  # Hz, for every --rate
 
 
-def add_output(parser: argparse.ArgumentParser, *flags: str, folder: bool | None = False, **kwargs) -> None:
+Suffixes = Sequence[str] | Callable[[], Sequence[str]]  # a file output's types, or where to find them
+
+
+def add_output(parser: argparse.ArgumentParser, *flags: str, folder: bool | None = False,
+               suffixes: Suffixes = (), **kwargs) -> None:
     """An argument naming a file (``folder`` False), a folder (True) or either (None) that the command
-    writes: `dispatch` checks that it can be written before the command runs, so that a path under a
-    file, or an unwritable one, fails at once and writes nothing."""
+    writes, a file of one of ``suffixes`` if any are given (or a function that gives them, called only for
+    the check): `dispatch` checks that it can be written before the command runs, so that a path under a
+    file, an unwritable one or a type its writer does not know fails at once and writes nothing."""
     dest = parser.add_argument(*flags, type=Path, **kwargs).dest
-    parser.set_defaults(outputs=(*(parser.get_default("outputs") or ()), (dest, folder)))
+    parser.set_defaults(outputs=(*(parser.get_default("outputs") or ()), (dest, folder, suffixes)))
+
+
+def check_suffix(path: Path, suffixes: Suffixes) -> None:
+    """`InputError` unless ``path``'s suffix is one of ``suffixes`` (any, if there are none)."""
+    known = suffixes() if callable(suffixes) else suffixes
+    if known and path.suffix.lower() not in known:
+        raise InputError(path, f"unknown output type {path.suffix or '(none)'}: use {', '.join(known)}")
 
 
 def check_output(path: Path, folder: bool | None) -> None:
@@ -255,8 +268,9 @@ def dispatch(args: argparse.Namespace) -> int:
     """Run a parsed command: its exit status; bad input (an unknown MUJOCO_GL too) prints one line and
     gives 2, a diverged simulation 1, Ctrl-C 130."""
     try:
-        for dest, folder in getattr(args, "outputs", ()):
+        for dest, folder, suffixes in getattr(args, "outputs", ()):
             if getattr(args, dest) is not None:
+                check_suffix(getattr(args, dest), suffixes)
                 check_output(getattr(args, dest), folder)
         return args.run(args)
     except InputError as e:

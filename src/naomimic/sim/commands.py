@@ -17,6 +17,13 @@ LOOP_HELP = ("the control loop: the simulator's (default: 100 Hz) or naomimic ru
              " readings 60 ms late)")
 
 
+def _plot_types() -> tuple[str, ...]:
+    """The file suffixes matplotlib saves figures as (.png, .pdf, .svg, ...)."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    return tuple(f".{kind}" for kind in FigureCanvasBase.get_supported_filetypes())
+
+
 def _write_json(path: Path | None, data) -> None:
     if path is not None:
         from ..atomic import write_atomically
@@ -151,7 +158,7 @@ def register(sub, parents: dict) -> None:
     s.add_argument("--sensors", **SENSORS)
     s.add_argument("--loop", choices=LOOP_NAMES, default="simulator", help=LOOP_HELP + ", with its gains")
     add_output(s, "--json", help="write the summary to OUT.json")
-    add_output(s, "--video", help="write an MP4 of the robot beside the person to OUT.mp4")
+    add_output(s, "--video", suffixes=(".mp4",), help="write an MP4 of the robot beside the person to OUT.mp4")
     add_view_report_args(s)
     s.set_defaults(run=cmd_simulate)
 
@@ -169,7 +176,8 @@ def register(sub, parents: dict) -> None:
     r.add_argument("--pids", action="store_true",
                    help="the ankle strategy's PIDs alone (what `tune` tunes), without the held pose's MPC")
     add_output(r, "--json", help="write the results to OUT.json")
-    add_output(r, "--plot", help="plot the responses to OUT.png")
+    add_output(r, "--plot", suffixes=_plot_types,
+               help="plot the responses to OUT.png (or another type matplotlib writes)")
     r.set_defaults(run=cmd_step_response)
 
     t = sub.add_parser("tune", parents=[parents["robot"]],
