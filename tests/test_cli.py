@@ -71,6 +71,23 @@ def test_a_folder_converts_everything_and_reports_the_bad_file(shared_mocap, tmp
     assert written == ["131_01.csv", "dataset-2_wave-both-hands_normal_001.csv"]
 
 
+def test_the_input_rate_a_file_lacks_is_given_on_the_command_line(shared_mocap, tmp_path):
+    """A TRC without DataRate: the error names the option, which reads it for retarget and run alike."""
+    rows = (shared_mocap / "pose2sim/S00_P00_T01_BalancingTrial_0-100.trc").read_text().splitlines()
+    rows[1], rows[2] = "NumFrames\tNumMarkers\tUnits", "100\t21\tm"
+    clip = tmp_path / "norate.trc"
+    clip.write_text("\n".join(rows) + "\n")
+    run = naomimic("retarget", clip, "-o", tmp_path / "a.csv")
+    assert run.returncode == 2 and "give rate= (--input-rate)" in run.stderr and not (tmp_path / "a.csv").exists()
+    assert naomimic("retarget", clip, "-o", tmp_path / "a.csv", "--input-rate", 50).returncode == 0
+    times, _, _ = read_trajectory_csv(tmp_path / "a.csv")
+    assert len(times) == 100 and np.allclose(np.diff(times), 0.02)
+    robot = ("--robot", "tcp://127.0.0.1:1", "--connect-timeout", 0.5)
+    assert naomimic("run", "--source", clip, *robot).returncode == 2
+    run = naomimic("run", "--source", clip, *robot, "--input-rate", 50)
+    assert run.returncode == 3 and "cannot reach the robot" in run.stderr  # read, then no robot there
+
+
 @pytest.mark.parametrize("content", ["", "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0", "not a motion file at all\n"])
 def test_bad_input_exits_2_with_one_line_and_no_output(tmp_path, content):
     bad = tmp_path / "bad.bvh"

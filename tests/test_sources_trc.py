@@ -212,7 +212,7 @@ def test_rate_missing_from_the_header(shared_mocap, tmp_path):
     rows[1], rows[2] = "NumFrames\tNumMarkers\tUnits", "12\t21\tm"
     path = tmp_path / "norate.trc"
     path.write_text("\n".join(rows) + "\n")
-    with pytest.raises(InputError, match="give rate="):
+    with pytest.raises(InputError, match=re.escape("give rate= (--input-rate)")):
         read_motion(path)
     assert read_motion(path, rate=60).rate == pytest.approx(60)
 

@@ -30,16 +30,30 @@ EXIT_INTERRUPTED = 130
 COMMAND_MODULES = ("naomimic.sim.commands", "naomimic.viewer.cli", "naomimic.outputs.naoqi_cli", "naomimic.ros.cli")
 
 
-def source_arguments() -> argparse.ArgumentParser:
-    """The input options shared by every command that reads human motion."""
+def reading_arguments() -> argparse.ArgumentParser:
+    """How to read a motion file: the options of every command that reads one (`reading`)."""
     p = argparse.ArgumentParser(add_help=False)
-    p.add_argument("input", nargs="?", type=Path, help="motion file (see `naomimic formats`)")
-    p.add_argument("--builtin", action="store_true", help="use the built-in motion instead of a file")
     p.add_argument("--format", help="force the input format (see `naomimic formats`)")
     p.add_argument("--skeleton", type=Path, help="ASF skeleton for an AMC file (default: found beside it)")
     p.add_argument("--names", type=Path, help="joint-name override file for unknown skeletons")
     p.add_argument("--units", choices=("m", "cm", "mm", "inch", "cmu"), help="override length-unit detection")
     p.add_argument("--up", choices=("y", "z", "-y", "-z"), help="override up-axis detection (--up=-y: y points down)")
+    p.add_argument("--input-rate", type=RATE, metavar="HZ",
+                   help="the input's frame rate, where the file has none or a wrong one")
+    return p
+
+
+def reading(args: argparse.Namespace) -> dict:
+    """`sources.read_motion`'s options from `reading_arguments`."""
+    return {"format": args.format, "skeleton": args.skeleton, "names": args.names, "units": args.units,
+            "up": args.up, "rate": args.input_rate}
+
+
+def source_arguments() -> argparse.ArgumentParser:
+    """The input of every command that reads human motion from a file or the built-in motion."""
+    p = argparse.ArgumentParser(add_help=False, parents=[reading_arguments()])
+    p.add_argument("input", nargs="?", type=Path, help="motion file (see `naomimic formats`)")
+    p.add_argument("--builtin", action="store_true", help="use the built-in motion instead of a file")
     return p
 
 
@@ -128,8 +142,7 @@ def read_source(args: argparse.Namespace, path: Path | None = None):
         return builtin_motion()
     from .sources import read_motion
 
-    return read_motion(path, format=args.format, skeleton=args.skeleton, names=args.names,
-                       units=args.units, up=args.up)
+    return read_motion(path, **reading(args))
 
 
 def _retarget_one(args: argparse.Namespace, path: Path | None, out: Path | None) -> dict:
@@ -260,7 +273,7 @@ def parser() -> argparse.ArgumentParser:
     u.set_defaults(run=cmd_export_urdf)
 
     for module in COMMAND_MODULES:
-        import_module(module).register(sub, {"robot": robot, "source": source})
+        import_module(module).register(sub, {"robot": robot, "source": source, "reading": reading_arguments()})
     return p
 
 

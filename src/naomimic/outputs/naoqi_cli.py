@@ -19,7 +19,7 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from ..cli import EXIT_INTERRUPTED, RATE, Parser, add_output, dispatch, number_in
+from ..cli import EXIT_INTERRUPTED, RATE, Parser, add_output, dispatch, number_in, reading, reading_arguments
 from ..errors import InputError
 from ..human.skeleton import Skeleton
 from ..robot.description import DEFAULT_VERSION, VERSIONS
@@ -30,10 +30,12 @@ EXIT_LOST = 3
 EXIT_FELL = 4
 
 
-def register(subparsers: argparse._SubParsersAction, parents: dict | None = None) -> None:
-    """Add ``run`` to the ``naomimic`` command's subparsers (``parents``: unused, the shared option
-    groups of `naomimic.cli`: ``run`` names its robot by URL and its source with ``--source``)."""
-    r = subparsers.add_parser("run", help="imitate a source on a real NAO (NAOqi) in real time")
+def register(subparsers: argparse._SubParsersAction, parents: dict) -> None:
+    """Add ``run`` to the ``naomimic`` command's subparsers (``parents``: the shared option groups of
+    `naomimic.cli`, of which ``run`` takes "reading": it names its robot by URL and its source with
+    ``--source``)."""
+    r = subparsers.add_parser("run", parents=[parents["reading"]],
+                              help="imitate a source on a real NAO (NAOqi) in real time")
     r.add_argument("--source", required=True, help="motion file, 'builtin', 'builtin:SEGMENT,...' or 'camera:N' (live)")
     r.add_argument("--robot", required=True, metavar="URL", help="the robot's NAOqi, tcp://HOST:9559")
     r.add_argument("--robot-version", choices=VERSIONS, default=DEFAULT_VERSION, help="NAO version (default v6)")
@@ -48,8 +50,9 @@ def register(subparsers: argparse._SubParsersAction, parents: dict | None = None
     r.set_defaults(run=cmd_run)
 
 
-def read_source(source: str) -> Skeleton:
-    """The skeleton named by SOURCE; `InputError` if it cannot be read."""
+def read_source(source: str, options: dict | None = None) -> Skeleton:
+    """The skeleton named by SOURCE, a file read with `sources.read_motion`'s ``options`` (`cli.reading`);
+    `InputError` if it cannot be read."""
     if source == "builtin" or source.startswith("builtin:"):
         from ..sources.builtin import SEGMENT_NAMES, builtin_motion
 
@@ -60,7 +63,7 @@ def read_source(source: str) -> Skeleton:
         return builtin_motion(segments=segments)
     from ..sources import read_motion
 
-    return read_motion(source)
+    return read_motion(source, **(options or {}))
 
 
 def live(source: str) -> Iterator[tuple[float, np.ndarray]]:
@@ -77,7 +80,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if not args.robot.startswith(("tcp://", "tcps://")):
         raise InputError(args.robot, "is not a NAOqi address: give tcp://HOST:9559")
     camera = args.source.startswith("camera:")
-    skeleton = None if camera else read_source(args.source)
+    skeleton = None if camera else read_source(args.source, reading(args))
     from ..atomic import write_atomically
     from .naoqi import NaoqiRobot, RobotLost
     from .robot_loop import play, run
@@ -116,7 +119,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 def main(argv: list[str] | None = None) -> int:
     """``python -m naomimic.outputs.naoqi_cli ...``: ``naomimic run`` on its own, same exit statuses."""
     parser = Parser(prog="naomimic")
-    register(parser.add_subparsers(dest="command", required=True))
+    register(parser.add_subparsers(dest="command", required=True), {"reading": reading_arguments()})
     return dispatch(parser.parse_args(["run", *(sys.argv[1:] if argv is None else argv)]))
 
 

@@ -151,4 +151,4 @@ def _format(path: Path, name: str | None) -> Format:
     by_extension = [format for format in FORMATS.values() if _has_extension(path, format.extensions)]
     if found := (sniffed if len(sniffed) == 1 else by_extension):
         return found[0]
-    raise InputError(path, f"unknown motion format (known: {', '.join(FORMATS)}); give format=")
+    raise InputError(path, f"unknown motion format (known: {', '.join(FORMATS)}); give format= (--format)")

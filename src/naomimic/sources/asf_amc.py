@@ -117,7 +117,8 @@ def _find_asf(amc: Path) -> Path:
             return asfs[name.lower()]
     if len(asfs) == 1:
         return next(iter(asfs.values()))
-    raise InputError(amc, f"no ASF skeleton beside it (no {wanted[0]}, no single .asf in its folder); give skeleton=")
+    raise InputError(amc, f"no ASF skeleton beside it (no {wanted[0]}, no single .asf in its folder);"
+                          " give skeleton= (--skeleton)")
 
 
 def _read_asf(path: Path) -> _Asf:

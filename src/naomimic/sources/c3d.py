@@ -43,7 +43,7 @@ def read(path: Path, options: Options) -> Skeleton:
     body, feet = joint_centres(path, markers, measurements(reader), override)
     rate = options.rate or _number(reader, "POINT:RATE")
     if rate is None:
-        raise InputError(path, "no POINT:RATE; give rate=")
+        raise InputError(path, "no POINT:RATE; give rate= (--input-rate)")
     up = options.up or {"+Z": "z", "+Y": "y"}.get(_text(reader, "POINT:Y_SCREEN").upper())
     times = frame_times(path, np.arange(len(body)), rate)
     return finish(path, times, body, feet, 1.0, replace(options, units="m", up=up))
@@ -55,7 +55,7 @@ def load(path: Path, units: str | None = None) -> tuple[c3d_library.Reader, dict
     reader, labels, points = _load(path)
     unit = units or _text(reader, "POINT:UNITS").lower()
     if unit not in UNITS:
-        raise InputError(path, f"unknown point units {unit!r} (POINT:UNITS); give units=")
+        raise InputError(path, f"unknown point units {unit!r} (POINT:UNITS); give units= (--units)")
     markers: dict[str, np.ndarray] = {}
     for k, label in enumerate(labels[:points.shape[1]]):
         markers.setdefault(key(label), points[:, k] * UNITS[unit])

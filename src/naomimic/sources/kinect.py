@@ -181,7 +181,8 @@ def _level(path: Path, labels: tuple[str, ...], positions: np.ndarray) -> np.nda
     feet = unit(track("FootLeft") - track("FootRight"))
     spine, feet = spine[~np.isnan(spine).any(axis=1)], feet[~np.isnan(feet).any(axis=1)]
     if not len(spine):
-        raise InputError(path, "the spine (SpineBase, SpineShoulder) is never tracked, so up is unknown; give up=")
+        raise InputError(path, "the spine (SpineBase, SpineShoulder) is never tracked, so up is unknown;"
+                               " give up= (--up)")
     up = np.median(spine, axis=0)
     if len(feet):
         across = unit(np.median(feet, axis=0))

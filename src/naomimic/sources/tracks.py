@@ -151,7 +151,8 @@ def _up(source: Path, body: np.ndarray, up: str | None) -> str:
     rise = np.mean(top - (body[:, INDEX["left_foot"]] + body[:, INDEX["right_foot"]]) / 2, axis=0)
     heights = {"y": rise[1], "z": rise[2], "-y": -rise[1], "-z": -rise[2]}
     if not max(heights.values()) > 0:
-        raise InputError(source, "cannot tell the up axis (the head is not above the feet along +-y or +-z); give up=")
+        raise InputError(source, "cannot tell the up axis (the head is not above the feet along +-y or +-z);"
+                                 " give up= (--up)")
     return max(heights, key=heights.get)
 
 
@@ -175,7 +176,8 @@ def _metres_per_unit(source: Path, body: np.ndarray, declared: float | None, uni
         best = min(UNITS.values(), key=lambda scale: abs(np.log(size * scale / STATURE)))
         if low <= size * best <= high:
             return best
-    raise InputError(source, f"no units make this skeleton a person ({size:.3g} file units tall); give units=")
+    raise InputError(source, f"no units make this skeleton a person ({size:.3g} file units tall);"
+                             " give units= (--units)")
 
 
 def _stature(body: np.ndarray) -> float:

@@ -74,7 +74,7 @@ def read(path: Path, options: Options) -> Skeleton:
         raise InputError(path, f"{len(rows)} frames, but the header says {header['NumFrames']} (truncated?)")
     rate = options.rate or _number(header.get("DataRate", ""))
     if rate is None:
-        raise InputError(path, "no DataRate in the header; give rate=")
+        raise InputError(path, "no DataRate in the header; give rate= (--input-rate)")
     declared = UNITS.get(header.get("Units", "").strip().lower())
     override = names.load_override(options.names) if options.names else None
     try:
@@ -189,7 +189,8 @@ def finish(
     seen = ~np.isnan(filled[0, :, 0])
     if options.up is None and not (seen[INDEX["left_foot"]] and seen[INDEX["right_foot"]]
                                    and (seen[INDEX["head"]] or seen[INDEX["neck"]])):
-        raise InputError(source, "the head (or neck) or a foot is never seen, so the up axis is unknown; give up=")
+        raise InputError(source, "the head (or neck) or a foot is never seen, so the up axis is unknown;"
+                                 " give up= (--up)")
     with np.errstate(invalid="ignore", over="ignore"):
         skeleton = normalise(source, times, filled, feet, metres_per_unit, options)
     skeleton.positions[np.isnan(body)] = np.nan
