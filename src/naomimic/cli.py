@@ -33,12 +33,13 @@ COMMAND_MODULES = ("naomimic.sim.commands", "naomimic.viewer.cli", "naomimic.out
 def reading_arguments() -> argparse.ArgumentParser:
     """How to read a motion file: the options of every command that reads one (`reading`)."""
     p = argparse.ArgumentParser(add_help=False)
-    p.add_argument("--format", help="force the input format (see `naomimic formats`)")
-    p.add_argument("--skeleton", type=Path, help="ASF skeleton for an AMC file (default: found beside it)")
-    p.add_argument("--names", type=Path, help="joint-name override file for unknown skeletons")
-    p.add_argument("--units", choices=("m", "cm", "mm", "inch", "cmu"), help="override length-unit detection")
-    p.add_argument("--up", choices=("y", "z", "-y", "-z"), help="override up-axis detection (--up=-y: y points down)")
-    p.add_argument("--input-rate", type=RATE, metavar="HZ",
+    g = p.add_argument_group("reading a motion file")
+    g.add_argument("--format", help="force the input format (see `naomimic formats`)")
+    g.add_argument("--skeleton", type=Path, help="ASF skeleton for an AMC file (default: found beside it)")
+    g.add_argument("--names", type=Path, help="joint-name override file for unknown skeletons")
+    g.add_argument("--units", choices=("m", "cm", "mm", "inch", "cmu"), help="override length-unit detection")
+    g.add_argument("--up", choices=("y", "z", "-y", "-z"), help="override up-axis detection (--up=-y: y points down)")
+    g.add_argument("--input-rate", type=RATE, metavar="HZ",
                    help="the input's frame rate, where the file has none or a wrong one")
     return p
 
