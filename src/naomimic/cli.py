@@ -206,8 +206,9 @@ def cmd_retarget(args: argparse.Namespace) -> int:
 def cmd_formats(args: argparse.Namespace) -> int:
     from .sources import FORMATS
 
+    width = max(len(" ".join(fmt.extensions)) for fmt in FORMATS.values())
     for name, fmt in FORMATS.items():
-        print(f"{name:10s} {' '.join(fmt.extensions):18s} {fmt.description}")
+        print(f"{name:10s} {' '.join(fmt.extensions):{width}s}  {fmt.description}")
     return 0
 
 
