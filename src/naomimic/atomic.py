@@ -1,4 +1,4 @@
-"""Output files that appear whole or not at all.
+"""Output files that appear whole or not at all, and the checks that can refuse them before any work.
 
 Each is written under a temporary name beside it and renamed into place once complete, so an interrupted
 or failed run (Ctrl-C while a video encodes, a full disk) leaves neither a partial file nor the temporary.
@@ -8,12 +8,32 @@ from __future__ import annotations
 
 import os
 import secrets
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import TextIO
 
 from .errors import InputError
+
+
+def check_suffix(path: Path, suffixes: Sequence[str]) -> None:
+    """`InputError` unless ``path``'s suffix is one of ``suffixes`` (its writer's types)."""
+    if path.suffix.lower() not in suffixes:
+        raise InputError(path, f"unknown output type {path.suffix or '(none)'}: use {', '.join(suffixes)}")
+
+
+def check_writable(path: Path, folder: Path) -> None:
+    """`InputError` for ``path`` unless a file can be made (and is removed again) in ``folder``:
+    permissions alone do not tell (root, read-only or virtual file systems)."""
+    try:
+        _new_file(folder / path.name).unlink()
+    except OSError as error:
+        raise _refused(path, error) from None
+
+
+def _refused(path: Path, error: OSError) -> InputError:
+    """The one line for a file system's refusal to make or write ``path``."""
+    return InputError(path, f"cannot be written: {error.strerror or error}")
 
 
 @contextmanager
@@ -26,14 +46,14 @@ def replacing(path: str | Path) -> Iterator[Path]:
         path.parent.mkdir(parents=True, exist_ok=True)
         temporary = _new_file(path)
     except OSError as error:
-        raise InputError(path, f"cannot be written: {error.strerror or error}") from None
+        raise _refused(path, error) from None
     try:
         yield temporary
         os.replace(temporary, path)
     except BaseException as error:
         temporary.unlink(missing_ok=True)
         if isinstance(error, OSError):
-            raise InputError(path, f"cannot be written: {error.strerror or error}") from None
+            raise _refused(path, error) from None
         raise
 
 

@@ -12,12 +12,12 @@ import os
 import shutil
 import subprocess
 import sys
-import tempfile
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from importlib import import_module, metadata
 from pathlib import Path
 
+from .atomic import check_suffix, check_writable
 from .errors import Diverged, InputError
 from .robot.description import DEFAULT_VERSION, VERSIONS
 
@@ -95,18 +95,10 @@ def add_output(parser: argparse.ArgumentParser, *flags: str, folder: bool | None
     parser.set_defaults(outputs=(*(parser.get_default("outputs") or ()), (dest, folder, suffixes)))
 
 
-def check_suffix(path: Path, suffixes: Suffixes) -> None:
-    """`InputError` unless ``path``'s suffix is one of ``suffixes`` (any, if there are none)."""
-    known = suffixes() if callable(suffixes) else suffixes
-    if known and path.suffix.lower() not in known:
-        raise InputError(path, f"unknown output type {path.suffix or '(none)'}: use {', '.join(known)}")
-
-
 def check_output(path: Path, folder: bool | None) -> None:
     """`InputError` unless ``path`` can be written as a file (``folder`` False), a folder (True) or either
     (None): an existing one of the right kind and writable, or a new one whose nearest existing ancestor is
-    a writable folder (the folders between are made). The folder that will hold the new files is tried
-    with a temporary file: permissions alone do not tell (root, read-only or virtual file systems)."""
+    a writable folder (the folders between are made), in which a file can be made (`atomic.check_writable`)."""
     if path.exists():
         if folder is True and not path.is_dir():
             raise InputError(path, "is a file, not a folder")
@@ -114,22 +106,14 @@ def check_output(path: Path, folder: bool | None) -> None:
             raise InputError(path, "is a folder, not a file")
         if not os.access(path, os.W_OK):
             raise InputError(path, "cannot be written: permission denied")
-        _try_writing(path, path if path.is_dir() else path.absolute().parent)
+        check_writable(path, path if path.is_dir() else path.absolute().parent)
         return
     ancestor = next(p for p in path.absolute().parents if p.exists())
     if not ancestor.is_dir():
         raise InputError(path, f"cannot be written: {ancestor} is a file")
     if not os.access(ancestor, os.W_OK | os.X_OK):
         raise InputError(path, f"cannot be written: no permission to write in {ancestor}")
-    _try_writing(path, ancestor)
-
-
-def _try_writing(path: Path, folder: Path) -> None:
-    """`InputError` for ``path`` unless a file can be made (and is removed again) in ``folder``."""
-    try:
-        tempfile.TemporaryFile(dir=folder).close()
-    except OSError as error:
-        raise InputError(path, f"cannot be written: {folder}: {error.strerror or error}") from None
+    check_writable(path, ancestor)
 
 
 def read_source(args: argparse.Namespace, path: Path | None = None):
@@ -148,11 +132,11 @@ def read_source(args: argparse.Namespace, path: Path | None = None):
 
 def _retarget_one(args: argparse.Namespace, path: Path | None, out: Path | None) -> dict:
     from .human.filters import OneEuro
-    from .outputs.files import write_trajectory
+    from .outputs.files import SUFFIXES, write_trajectory
     from .pipeline import retarget
 
-    if out is not None and out.suffix.lower() not in (".csv", ".json"):
-        raise InputError(out, "unknown output type: use .csv or .json")
+    if out is not None:
+        check_suffix(out, SUFFIXES)
     skeleton = read_source(args, path)
     trajectory = retarget(skeleton, args.robot, rate=args.rate, smoothing=None if args.no_filter else OneEuro())
     if out is not None:
@@ -285,7 +269,9 @@ def dispatch(args: argparse.Namespace) -> int:
     try:
         for dest, folder, suffixes in getattr(args, "outputs", ()):
             if getattr(args, dest) is not None:
-                check_suffix(getattr(args, dest), suffixes)
+                known = suffixes() if callable(suffixes) else suffixes
+                if known:
+                    check_suffix(getattr(args, dest), known)
                 check_output(getattr(args, dest), folder)
         return args.run(args)
     except InputError as e:

@@ -11,8 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..atomic import write_atomically
-from ..errors import InputError
+from ..atomic import check_suffix, write_atomically
 from ..pipeline import Trajectory
 
 SUFFIXES = (".csv", ".json")
@@ -21,9 +20,8 @@ SUFFIXES = (".csv", ".json")
 def write_trajectory(trajectory: Trajectory, path: str | Path) -> Path:
     """Write ``trajectory`` as CSV or JSON, chosen by the suffix of ``path``."""
     path = Path(path)
+    check_suffix(path, SUFFIXES)
     suffix = path.suffix.lower()
-    if suffix not in SUFFIXES:
-        raise InputError(path, f"unknown output type {suffix or '(none)'}: use .csv or .json")
     if suffix == ".csv":
         def write(f):
             out = csv.writer(f)
